@@ -34,12 +34,13 @@ import numpy as np
 from .control.perceptron import SECTORS, Detectors
 from .control.program import CONDITIONS
 from .errors import InputError
-from .logbook import read_log
+from .logbook import FRAME_LABELS, read_log
 from .robot import profile
 
-AMBIENT = "ambient"
-TARGET_LABELS = tuple(f"target-{s}" for s in SECTORS)   # positive for ITL ITR ITF ITB in turn
-LABELS = (AMBIENT,) + TARGET_LABELS
+LABELS = FRAME_LABELS
+AMBIENT, TARGET_LABELS = LABELS[0], LABELS[1:]   # positive for ITL ITR ITF ITB in turn
+if TARGET_LABELS != tuple(f"target-{s}" for s in SECTORS):   # pragma: no cover - a bug
+    raise ImportError("recording labels and detector sectors disagree")
 MIN_FRAMES = 50
 GUARD_QUANTILE = 0.99          # the reference keeps its ambient outputs' 99th percentile
 METHOD = "light-shift+p99-guard"

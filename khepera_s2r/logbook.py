@@ -49,6 +49,9 @@ except ImportError:  # pragma: no cover
 
 KINDS = ("simulate", "evolve", "deploy", "record")
 ACTIONS = ("TL", "TR", "MF", "RM", "ST")
+# What a recording's frames may be labelled: the room's light with the lamps off, or a lit lamp in
+# one sector (in the order of the target detectors ITL ITR ITF ITB; calibration relies on it).
+FRAME_LABELS = ("ambient", "target-left", "target-right", "target-front", "target-back")
 METADATA_NAME = "khepera-s2r"
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -120,7 +123,8 @@ SCHEMAS: dict[str, dict] = {
         "khepera_s2r.Generation", generation=_INT, best_fitness=_NUM, mean_fitness=_NUM,
         median_fitness=_NUM, mean_hits=_NUM, best_hits=_NUM, mean_collisions=_NUM, seconds=_NUM),
     "khepera_s2r.Frame": _obj("khepera_s2r.Frame", t_ns=_INT, proximity=_EIGHT_INTS,
-                              light=_EIGHT_INTS, label=_STR),
+                              light=_EIGHT_INTS,
+                              label={"type": "string", "enum": list(FRAME_LABELS)}),
     "foxglove.FrameTransform": _obj(
         "foxglove.FrameTransform", timestamp=_TIME, parent_frame_id=_STR, child_frame_id=_STR,
         translation=_VEC3, rotation=_QUAT),
@@ -235,6 +239,24 @@ def frame_transform(t_ns: int, pose: dict) -> dict:
             "child_frame_id": ROBOT_FRAME,
             "translation": {"x": pose["x_m"], "y": pose["y_m"], "z": 0.0},
             "rotation": _pose3(0, 0, 0, math.radians(pose["heading_deg"]))["orientation"]}
+
+
+def _pose2d(pose) -> dict | None:
+    if pose is None:
+        return None
+    x, y, h = pose
+    return {"x_m": float(x), "y_m": float(y), "heading_deg": float(h)}
+
+
+def step_message(rec, odometry=None, true_pose=None, link: dict | None = None,
+                 collision: bool = False, hit: int = -1, distance_m: float | None = None) -> dict:
+    """The khepera_s2r.Step message of one control step (``rec``: a ``control.runner.Step``)."""
+    return {"step": rec.step, "proximity": rec.proximity.tolist(), "light": rec.light.tolist(),
+            "detector_output": [round(float(v), 6) for v in rec.outputs],
+            "detector_decision": [bool(v) for v in rec.decisions], "action": rec.action,
+            "command": {"left": int(rec.left), "right": int(rec.right)},
+            "odometry": _pose2d(odometry), "true_pose": _pose2d(true_pose), "link": link,
+            "collision": bool(collision), "hit": int(hit), "distance_to_lamp_m": distance_m}
 
 
 def _missing(record: dict, fields: list[str], what: str) -> None:

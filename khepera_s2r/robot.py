@@ -1,26 +1,18 @@
-"""The Khepera's constants, read from ``hardware/khepera.toml`` (the one source of truth), the robot
-interface every robot implements, and the URDF generated from the profile.
-
-The robot interface (``Robot``) is the one seam between a controller and a body::
-
-    read()             -> Frame: 8 proximity values (0..1023), 8 light values (0..525), a timestamp
-    drive(left, right) -> wheel speeds in robot units (1 unit = 8 mm/s)
-    wait(seconds)      -> let one control period pass (the simulator steps, hardware sleeps)
-"""
+"""The Khepera: its constants, read from ``hardware/khepera.toml`` (the one source of truth), and
+the robot contract every body implements (the simulated robot, the serial robot on the real Khepera
+or on the fake one). ``khepera_s2r.check.check_robot`` runs the contract against any of them."""
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from .files import Fields, load_toml
-from .paths import HARDWARE, URDF, data_file
+from .paths import HARDWARE, data_file
 
 
 @dataclass(frozen=True)
@@ -33,12 +25,65 @@ class Frame:
     light: np.ndarray
 
 
-class Robot(Protocol):
-    def read(self) -> Frame: ...
+@dataclass(frozen=True)
+class Truth:
+    """Where the robot really is and what happened to it, as something outside its own sensors
+    knows it (the simulator, the fake robot's overhead tracker, a camera). Counts run from the
+    start of the robot's life; ``None`` where the source cannot tell."""
 
-    def drive(self, left: int, right: int) -> None: ...
+    x_m: float
+    y_m: float
+    heading_deg: float
+    collisions: int | None = None   # onsets of contact with a solid
+    hits: int | None = None         # lamp hits (see ``khepera_s2r.tasks.LampTask``)
 
-    def wait(self, seconds: float) -> None: ...
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return self.x_m, self.y_m, self.heading_deg
+
+
+class Robot:
+    """The contract between a controller and a body, as Gymnasium's ``Env`` is for agents. One
+    control step is ``read()``, ``drive()``, then ``wait()`` for the rest of the period.
+
+    - ``read() -> Frame``: the eight proximity values (ints 0..1023, higher is closer) and eight
+      ambient light values (ints 0..525, lower is brighter), and the robot clock's ``t_ns``.
+    - ``drive(left, right)``: wheel speeds in robot units (1 unit = 8 mm/s), held until the next
+      call; ints within the profile's ``speed_max_units``.
+    - ``wait(seconds)``: let time pass with the command held: the simulator advances, hardware
+      sleeps. ``seconds >= 0``; a negative value is a ``ValueError``.
+    - ``close()``: stop the wheels and release the body; safe to call twice. A robot is a context
+      manager that closes on exit.
+    - ``truth() -> Truth | None``: the true pose and counts, where something knows them.
+    - ``travel() -> (left_m, right_m) | None``: cumulative wheel travel from the encoders, for
+      odometry, where the body has encoders.
+
+    Failures of the body's link raise ``khepera_s2r.errors.LinkError``; the episode loop decides
+    whether a step is lost or the run is over."""
+
+    def read(self) -> Frame:
+        raise NotImplementedError
+
+    def drive(self, left: int, right: int) -> None:
+        raise NotImplementedError
+
+    def wait(self, seconds: float) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def truth(self) -> Truth | None:
+        return None
+
+    def travel(self) -> tuple[float, float] | None:
+        return None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @dataclass(frozen=True)
@@ -144,93 +189,3 @@ def load_profile(path: str | Path) -> Profile:
 def profile() -> Profile:
     """The default Khepera profile (hardware/khepera.toml)."""
     return load_profile(data_file(HARDWARE, "khepera.toml"))
-
-
-def urdf_text(p: Profile) -> str:
-    """The robot's URDF, derived from the profile: a cylindrical body, two wheels on continuous
-    joints, one fixed frame per IR sensor (ir0..ir7) at its pose on the robot, and two low-friction
-    skids (front and back) on which the real robot rests."""
-    r, h, wr = p.radius_m, p.height_m, p.wheel_radius_m
-    body_z = wr  # body frame at axle height
-    skid_r = wr / 2
-
-    def inertia_cyl(m, rad, length):
-        ixx = m * (3 * rad**2 + length**2) / 12
-        return f'<inertia ixx="{ixx:.3e}" iyy="{ixx:.3e}" izz="{m * rad**2 / 2:.3e}" ixy="0" ixz="0" iyz="0"/>'
-
-    out = ['<?xml version="1.0"?>',
-           "<!-- Generated from hardware/khepera.toml by khepera_s2r.robot.urdf_text; "
-           "do not edit by hand. -->",
-           '<robot name="khepera">',
-           '  <link name="body">',
-           f'    <inertial><origin xyz="0 0 {h / 2 - body_z + skid_r:.4f}"/><mass value="{p.mass_kg:.4f}"/>'
-           f"{inertia_cyl(p.mass_kg, r, h)}</inertial>",
-           f'    <visual><origin xyz="0 0 {h / 2:.4f}"/><geometry><cylinder radius="{r:.4f}" length="{h - body_z:.4f}"/></geometry>'
-           '<material name="green"><color rgba="0.2 0.6 0.2 1"/></material></visual>',
-           f'    <collision><origin xyz="0 0 {h / 2:.4f}"/><geometry><cylinder radius="{r:.4f}" length="{h - body_z:.4f}"/></geometry></collision>',
-           "  </link>"]
-    for name, x in (("skid_front", r * 0.6), ("skid_back", -r * 0.6)):
-        out += [f'  <link name="{name}">',
-                '    <inertial><mass value="0.001"/><inertia ixx="1e-8" iyy="1e-8" izz="1e-8" ixy="0" ixz="0" iyz="0"/></inertial>',
-                f'    <collision><geometry><sphere radius="{skid_r:.4f}"/></geometry></collision>',
-                "  </link>",
-                f'  <joint name="{name}_joint" type="fixed"><parent link="body"/><child link="{name}"/>'
-                f'<origin xyz="{x:.4f} 0 {skid_r - body_z:.4f}"/></joint>']
-    for side, y in (("left", p.wheel_base_m / 2), ("right", -p.wheel_base_m / 2)):
-        out += [f'  <link name="wheel_{side}">',
-                f'    <inertial><mass value="0.005"/>{inertia_cyl(0.005, wr, p.wheel_width_m)}</inertial>',
-                f'    <visual><origin rpy="1.5708 0 0"/><geometry><cylinder radius="{wr:.4f}" length="{p.wheel_width_m:.4f}"/></geometry>'
-                '<material name="black"><color rgba="0.1 0.1 0.1 1"/></material></visual>',
-                # a sphere rolls at exactly its radius; Bullet's cylinder margin adds about 1 mm
-                f'    <collision><geometry><sphere radius="{wr:.4f}"/></geometry></collision>',
-                "  </link>",
-                f'  <joint name="wheel_{side}_joint" type="continuous"><parent link="body"/><child link="wheel_{side}"/>'
-                f'<origin xyz="0 {y:.4f} 0"/><axis xyz="0 1 0"/></joint>']
-    for i, ((x, y), th) in enumerate(zip(p.sensor_xy_m, p.sensor_heading_rad)):
-        out += [f'  <link name="ir{i}"><inertial><mass value="1e-5"/>'
-                '<inertia ixx="1e-10" iyy="1e-10" izz="1e-10" ixy="0" ixz="0" iyz="0"/></inertial></link>',
-                f'  <joint name="ir{i}_joint" type="fixed"><parent link="body"/><child link="ir{i}"/>'
-                f'<origin xyz="{x:.4f} {y:.4f} {p.prox_height_m - body_z:.4f}" rpy="0 0 {th:.6f}"/></joint>']
-    out.append("</robot>")
-    return "\n".join(out) + "\n"
-
-
-def urdf_path() -> Path:
-    return data_file(URDF, "khepera.urdf")
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="Write the URDF generated from the robot profile.")
-    ap.add_argument("--urdf", action="store_true", help="print urdf/khepera.urdf to stdout")
-    args = ap.parse_args(argv)
-    if args.urdf:
-        print(urdf_text(profile()), end="")
-
-
-if __name__ == "__main__":
-    main()
-
-
-class Odometry:
-    """Dead reckoning from wheel travel (encoders): the pose a robot believes it has."""
-
-    def __init__(self, pose=(0.0, 0.0, 0.0), profile_: Profile | None = None):
-        self.p = profile_ or profile()
-        self.x, self.y, self.th = pose[0], pose[1], math.radians(pose[2])
-        self._last: tuple[float, float] | None = None
-
-    def update(self, left_m: float, right_m: float) -> tuple[float, float, float]:
-        """Feed cumulative wheel travel; returns x_m, y_m, heading_deg."""
-        if self._last is not None:
-            dl, dr = left_m - self._last[0], right_m - self._last[1]
-            ds, dth = (dl + dr) / 2, (dr - dl) / self.p.wheel_base_m
-            self.x += ds * math.cos(self.th + dth / 2)
-            self.y += ds * math.sin(self.th + dth / 2)
-            self.th += dth
-        self._last = (left_m, right_m)
-        return self.pose
-
-    @property
-    def pose(self) -> tuple[float, float, float]:
-        h = math.degrees(math.atan2(math.sin(self.th), math.cos(self.th)))
-        return self.x, self.y, h

@@ -21,6 +21,7 @@ import pytest
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program
 from khepera_s2r import deploy as deploy_module
+from khepera_s2r.hardware import tracker as tracker_module
 from khepera_s2r.deploy import deploy
 from khepera_s2r.errors import LinkError
 from khepera_s2r.hardware.fake_link import DISCONNECTED, FakeSettings, LineFaults, PtyFakeRobot
@@ -174,7 +175,7 @@ def test_a_deploy_over_a_pty_stops_the_wheels(tmp_path, detectors, arena):
 
 def test_without_a_tracker_the_log_has_odometry_only(tmp_path, detectors, arena, monkeypatch):
     # A real robot has no tracker turret; the fake answers any other turret id as a loopback.
-    monkeypatch.setattr(deploy_module, "TRACKER_TURRET", 7)
+    monkeypatch.setattr(tracker_module, "TRACKER_TURRET", 7)
     log_path = tmp_path / "real.mcap"
     res = deploy(Program.load(LIGHT_SEEKER), detectors, url(), None, 1.0, PERIOD, log_path, {},
                  arena, SEED, echo=lambda *_: None)

@@ -12,7 +12,9 @@ import pytest
 
 from khepera_s2r.errors import InputError
 from khepera_s2r.paths import HARDWARE
-from khepera_s2r.robot import Odometry, load_profile, profile, urdf_path, urdf_text
+from khepera_s2r.control.odometry import Odometry
+from khepera_s2r.robot import load_profile, profile
+from khepera_s2r.sim.urdf import urdf_path, urdf_text
 from khepera_s2r.sim.arena import Arena
 from khepera_s2r.sim.bullet import p
 from khepera_s2r.sim.world import SimRobot

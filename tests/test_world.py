@@ -12,7 +12,8 @@ from khepera_s2r.errors import KheperaError
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, Light
 from khepera_s2r.sim.bullet import p
-from khepera_s2r.sim.world import HIT_RADIUS_M, REARM_RADIUS_M, SimRobot, World
+from khepera_s2r.sim.world import SimRobot, World
+from khepera_s2r.tasks import HIT_RADIUS_M, REARM_RADIUS_M, LampTask
 
 PR = profile()
 R = PR.radius_m
@@ -347,6 +348,8 @@ def lockstep(mode: str, steps: int):
     cmd = np.repeat(np.random.default_rng(5).integers(-3, 11, (steps // 10, n, 2)), 10, axis=0)
     w = World(a, n, mode=mode)
     w.reset(POSES, [np.random.SeedSequence(s) for s in SEEDS])
+    task = LampTask.for_arena(a)
+    task.reset(w.x, w.y)
     singles = [SimRobot(a, tuple(POSES[k]), SEEDS[k], mode=mode) for k in range(n)]
     batched, single = [], []
     try:
@@ -355,10 +358,11 @@ def lockstep(mode: str, steps: int):
             frames = [r.read() for r in singles]
             w.drive(c[:, 0], c[:, 1])
             ev = w.advance(DT)
+            hit = task.step(w.x, w.y, ev.collision)
             for r, (left, right) in zip(singles, c):
                 r.drive(int(left), int(right))
                 r.wait(DT)
-            batched.append((prox, light, ev.collision, ev.hit, w.poses()))
+            batched.append((prox, light, ev.collision, hit, w.poses()))
             single.append((np.stack([f.proximity for f in frames]), np.stack([f.light for f in frames]),
                            np.array([r.collision for r in singles]), np.array([r.hit for r in singles]),
                            np.array([r.pose for r in singles])))

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- Generated from hardware/khepera.toml by khepera_s2r.robot.urdf_text; do not edit by hand. -->
+<!-- Generated from hardware/khepera.toml by khepera_s2r.sim.urdf; do not edit by hand. -->
 <robot name="khepera">
   <link name="body">
     <inertial><origin xyz="0 0 0.0110"/><mass value="0.0700"/><inertia ixx="1.848e-05" iyy="1.848e-05" izz="2.647e-05" ixy="0" ixz="0" iyz="0"/></inertial>

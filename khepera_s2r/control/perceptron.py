@@ -21,7 +21,6 @@ import numpy as np
 from ..errors import InputError
 from ..files import Fields, load_json, write_atomic
 from ..robot import profile
-from ..sim.sensors import cast_rays
 from .program import CONDITIONS, decision_mask
 
 FORMAT = "khepera-s2r.perceptrons"
@@ -132,6 +131,7 @@ def sector_of(bearing_rad: np.ndarray) -> np.ndarray:
 
 def labels(world, fan_deg: float = 5.0) -> np.ndarray:
     """Ground-truth targets (N, 8) in {-1, +1} for the robots of a reset world."""
+    from ..sim.sensors import cast_rays
     pr = world.pr
     n = world.n
     out = -np.ones((n, 8))

@@ -1,7 +1,7 @@
-"""The paper's fitness and the batched evaluator: a whole population lives in one PyBullet world
-in lockstep (one batched ray cast per step, the programs stepped as compiled state machines). It
-gives exactly what ``Runner`` gives one robot at a time with the same life seeds (a test holds
-the two together)."""
+"""The batched evaluator: a whole population lives in one PyBullet world in lockstep (one batched
+ray cast per step, the programs stepped as compiled state machines), scored by its task
+(``khepera_s2r.tasks``). It gives exactly what ``Runner`` gives one robot at a time with the same
+life seeds (a test holds the two together)."""
 
 from __future__ import annotations
 
@@ -14,27 +14,23 @@ from ..control.program import CompiledBatch, Program, wheel_speeds_batch
 from ..seeding import CONTROL, NoiseBank, child
 from ..sim.arena import Arena
 from ..sim.world import World
-
-
-def fitness(collisions, hits, steps: int):
-    """F = w1 C / S + (S - w2 H) / S with w1 = 1, w2 = S / 10; lower is better."""
-    c, h = np.asarray(collisions, float), np.asarray(hits, float)
-    return c / steps + (steps - (steps / 10) * h) / steps
+from ..tasks import lamp_fitness as fitness, make_task  # noqa: F401  (fitness: the paper's formula)
 
 
 @dataclass(frozen=True)
 class Life:
-    """How one life is lived: where, how long, how fast, with what noise."""
+    """How one life is lived: where, how long, how fast, with what noise, scored by which task."""
 
     arena: Arena
     steps: int = 2000
     period_s: float = 0.1
     noise: bool = True
+    task: str = "lamps"
 
 
 @dataclass
 class Results:
-    hits: np.ndarray
+    hits: np.ndarray           # the task's count: lamp hits, or cells visited for ``avoid``
     collisions: np.ndarray
     fitness: np.ndarray
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses
@@ -49,6 +45,8 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     world = World(life.arena, n, noise=life.noise)
     try:
         world.reset(poses, seeds)
+        task = make_task(life.task, life.arena)
+        task.reset(world.x, world.y)
         batch = CompiledBatch(programs)
         moves = NoiseBank([child(s, CONTROL) for s in seeds], 2)
         states = batch.start()
@@ -61,11 +59,11 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
             states, codes = batch.step(states, detectors.masks(prox, light))
             speeds = wheel_speeds_batch(codes, moves.next())
             world.drive(speeds[:, 0], speeds[:, 1])
-            world.advance(life.period_s)
+            task.step(world.x, world.y, world.advance(life.period_s).collision)
             if rec:
                 paths[:, t + 1] = world.poses()[rec]
-        return Results(world.hits.copy(), world.collisions.copy(),
-                       fitness(world.collisions, world.hits, life.steps),
+        return Results(task.score.copy(), world.collisions.copy(),
+                       task.fitness(world.collisions, life.steps),
                        {i: paths[k] for k, i in enumerate(rec)})
     finally:
         world.close()

@@ -20,6 +20,7 @@ from ..errors import InputError, KheperaError
 from ..files import load_json, write_atomic
 from ..seeding import child, rng
 from ..sim.arena import Arena
+from ..tasks import REARM_RADIUS_M
 from .executors import evaluate_population
 from .fitness import Life, Results, evaluate
 
@@ -63,7 +64,7 @@ def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.
         x, y = g.uniform(0, arena.width_m), g.uniform(0, arena.height_m)
         if geo.signed_distance(np.array([x]), np.array([y]))[0].min() < clearance_m:
             continue
-        if len(lamps) and np.hypot(lamps[:, 0] - x, lamps[:, 1] - y).min() < 0.2:
+        if len(lamps) and np.hypot(lamps[:, 0] - x, lamps[:, 1] - y).min() < REARM_RADIUS_M:
             continue
         return np.array([x, y, g.uniform(-180, 180)])
     raise KheperaError(f"arena {arena.name}: no free start pose found")

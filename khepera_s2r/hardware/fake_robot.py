@@ -17,6 +17,7 @@ import numpy as np
 from ..robot import profile
 from . import protocol
 from .protocol import ADC_MAX, INT32, PWM_MAX, ProtocolError
+from .tracker import TRACKER_TURRET, tracker_values
 
 if TYPE_CHECKING:
     from ..sim.world import SimRobot
@@ -34,18 +35,6 @@ NOT_FOUND, MALFORMED = "Command not found", "Protocol error"  # z texts (the exa
 # K's fields per wheel: (on target 0/1, mode, error in pulses). The real numbering is unsure.
 MODE_SPEED, MODE_POSITION, MODE_PWM = 0, 1, 2
 
-# T,254: a simulated overhead tracker only the fake robot has. It answers the true pose (um, um,
-# millidegrees), the simulator's collision and hit counts and a check sum of the five, so a deploy
-# to the fake robot logs the ground truth; a real robot has no such turret and the deploy goes on
-# without it. The sum is there because the protocol has none: a reply that lost a digit parses.
-TRACKER_TURRET = 254
-TRACKER_MODULUS = 999_983
-
-
-def tracker_check(values) -> int:
-    """The tracker reply's check: a weighted sum of its five values, so that a lost, changed or
-    swapped digit anywhere changes it."""
-    return sum((k + 1) * v for k, v in enumerate(values)) % TRACKER_MODULUS
 _OVER_CAP_D = re.compile(rb"D,([+-]?[0-9]+),([+-]?[0-9]+)[\r\n]*")
 
 
@@ -238,8 +227,5 @@ class FakeKhepera:
 
     def _t(self, turret, *fields):
         if turret == TRACKER_TURRET and not fields:
-            x, y, h = self.sim.pose
-            values = (round(x * 1e6), round(y * 1e6), round(h * 1e3), self.sim.collisions,
-                      self.sim.hits)
-            return (turret, *values, tracker_check(values))
+            return (turret, *tracker_values(*self.sim.pose, self.sim.collisions, self.sim.hits))
         return (turret, *fields)  # a loopback turret: the pass-through answers what it was sent

@@ -1,4 +1,5 @@
-"""The real robot over its serial link: the ``Robot`` interface on top of the ASCII protocol.
+"""The real robot over its serial link: the robot contract (``khepera_s2r.robot.Robot``) on top of
+the ASCII protocol.
 
 Any pyserial port name or URL works (``/dev/ttyUSB0``, ``/dev/pts/3``, ``socket://host:port``,
 ``rfc2217://...``, ``loop://``, ``spy://PORT?file=trace.txt`` to trace the bytes) because the port
@@ -20,8 +21,9 @@ import numpy as np
 import serial
 
 from ..errors import InputError, LinkError, PortLost
-from ..robot import Frame, profile
+from ..robot import Frame, Robot, Truth, profile
 from . import protocol
+from .tracker import Tracker
 
 LATENCY_WINDOW = 1000   # round trips the latency percentiles are taken over
 from .protocol import ProtocolError
@@ -58,7 +60,7 @@ def _open_failure(e: BaseException) -> str:
     return os.strerror(code)
 
 
-class SerialRobot:
+class SerialRobot(Robot):
     """The Khepera on a serial port. ``baud``, ``timeout`` (seconds per round trip) and
     ``retries`` default to the profile's ``[link]`` table."""
 
@@ -88,8 +90,9 @@ class SerialRobot:
         # percentiles over the latest round trips, so stats stay cheap over a long run
         self._latency_ns: deque[int] = deque(maxlen=LATENCY_WINDOW)
         self._latency_max_ns = 0
+        self._tracker = Tracker(self.command)
 
-    # --- the Robot interface -------------------------------------------------------------------
+    # --- the robot contract --------------------------------------------------------------------
 
     def read(self) -> Frame:
         """Proximity (N) then ambient light (O); ``t_ns`` is ``time.monotonic_ns()`` at the end."""
@@ -106,6 +109,17 @@ class SerialRobot:
         if not seconds >= 0:
             raise ValueError(f"wait needs seconds >= 0, got {seconds!r}")
         time.sleep(seconds)
+
+    def truth(self) -> Truth | None:
+        """The fake robot's overhead tracker (``tracker``); None on a real robot, which has none.
+        A ``LinkError`` means the tracker is there but did not answer this time."""
+        return self._tracker.read()
+
+    def travel(self) -> tuple[float, float]:
+        """Wheel travel in metres from the position counters (H)."""
+        pulse = profile().pulse_m
+        left, right = self.encoders()
+        return left * pulse, right * pulse
 
     # --- the rest of the command set -----------------------------------------------------------
 
@@ -218,9 +232,3 @@ class SerialRobot:
             self._ser.close()
         except (serial.SerialException, OSError):
             pass
-
-    def __enter__(self) -> SerialRobot:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

@@ -1,5 +1,5 @@
 """A PyBullet world holding one or many robots that neither see nor touch each other, and the
-single simulated robot that implements the robot interface.
+single simulated robot that implements the robot contract.
 
 Two motion modes:
 - ``kinematic``: differential-drive integration along the exact arc, contacts resolved against
@@ -19,14 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import KheperaError
-from ..robot import Frame, Profile, profile as default_profile, urdf_path
+from ..robot import Frame, Profile, Robot, Truth, profile as default_profile
+from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import p
 from .sensors import Sensors
+from .urdf import urdf_path
 
-HIT_RADIUS_M = 0.10     # a hit: the robot's centre enters 10 cm of a lit lamp ...
-REARM_RADIUS_M = 0.20   # ... and the lamp counts again once the robot is 20 cm away
 CONTACT_EPS_M = 1e-6
 ROBOT_GROUP = 2
 MODES = ("kinematic", "dynamic")
@@ -35,7 +35,6 @@ MODES = ("kinematic", "dynamic")
 @dataclass
 class Events:
     collision: np.ndarray   # (N,) bool: onset of contact this step
-    hit: np.ndarray         # (N,) int: index of the lamp reached this step, or -1
 
 
 class World:
@@ -56,8 +55,6 @@ class World:
         self.solid_ids = set(build_bodies(arena, self.client, OBSTACLE_GROUP | ROBOT_GROUP))
         self.sensors = Sensors(arena, self.client, pr, noise)
         self.geo = self.sensors.geo
-        self.lamps = np.array([[lp.x_m, lp.y_m] for lp in arena.lamps if lp.on]).reshape(-1, 2)
-        self.lamp_index = np.array([i for i, lp in enumerate(arena.lamps) if lp.on], dtype=int)
         self.reach_m = float(np.hypot(*pr.sensor_xy_m.T).max() + pr.prox_range_m)
         if mode == "dynamic":
             self._setup_dynamic()
@@ -115,7 +112,6 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
-        self.hits = np.zeros(self.n, int)
         if self.mode == "dynamic":
             self._resolve()
             for k, b in enumerate(self.bodies):
@@ -129,9 +125,7 @@ class World:
             self.contact = self._clearance < CONTACT_EPS_M
         else:
             self._resolve()
-        # a robot placed at a lamp has not reached it: that lamp counts once it has left
-        self.armed = self._lamp_distance() >= HIT_RADIUS_M
-        self.events = Events(np.zeros(self.n, bool), np.full(self.n, -1))
+        self.events = Events(np.zeros(self.n, bool))
 
     def poses(self) -> np.ndarray:
         """True poses (N, 3): x_m, y_m, heading_deg in (-180, 180]."""
@@ -177,8 +171,7 @@ class World:
         self.t_ns += int(round(dt * 1e9))
         onset = self.contact & ~was
         self.collisions += onset
-        hit = self._update_hits()
-        self.events = Events(onset, hit)
+        self.events = Events(onset)
         return self.events
 
     def _move_kinematic(self, v, w, dt) -> None:
@@ -200,7 +193,7 @@ class World:
             contact[k] |= self.contact[k]
         self.contact = contact
 
-    # -- contacts and hits ----------------------------------------------------------------------
+    # -- contacts ----------------------------------------------------------------------
     def _resolve(self, moved_m: np.ndarray | None = None, iterations: int = 3, only=None):
         """Push robots out of the solids they penetrate; records contact before resolution.
         ``_clearance`` is kept as a lower bound: a robot that moved less than its clearance
@@ -232,21 +225,6 @@ class World:
         stuck[check] = d.min(axis=1) - r < -CONTACT_EPS_M
         self._clearance[stuck] = 0.0
         return stuck[only]
-
-    def _lamp_distance(self) -> np.ndarray:
-        return np.hypot(self.lamps[:, 0] - self.x[:, None], self.lamps[:, 1] - self.y[:, None])
-
-    def _update_hits(self) -> np.ndarray:
-        hit = np.full(self.n, -1)
-        if len(self.lamps) == 0:
-            return hit
-        dist = self._lamp_distance()
-        new = self.armed & (dist < HIT_RADIUS_M)
-        self.armed = (self.armed & ~new) | (dist > REARM_RADIUS_M)
-        any_new = new.any(axis=1)
-        hit[any_new] = self.lamp_index[new[any_new].argmax(axis=1)]
-        self.hits += any_new
-        return hit
 
     # -- dynamic mode ---------------------------------------------------------------------------
     def _advance_dynamic(self, v, w, dt) -> None:
@@ -289,18 +267,25 @@ class World:
         return sx, sy, sth
 
 
-class SimRobot:
-    """One simulated robot behind the robot interface: ``read()``, ``drive(l, r)``, ``wait(s)``."""
+class SimRobot(Robot):
+    """One simulated robot behind the robot contract (``khepera_s2r.robot.Robot``), with the task
+    it is scored by (``lamps`` by default): its ``truth()`` carries the true pose, the collisions
+    and the task's count."""
 
     def __init__(self, arena: Arena, pose=(0.5, 0.5, 0.0), seed: int | np.random.SeedSequence = 0,
-                 mode: str = "kinematic", noise: bool = True, physics_hz: float = 100.0):
+                 mode: str = "kinematic", noise: bool = True, physics_hz: float = 100.0,
+                 task: str = "lamps"):
         if not (0 <= pose[0] <= arena.width_m and 0 <= pose[1] <= arena.height_m):
             raise KheperaError(f"pose ({pose[0]}, {pose[1]}) is outside arena {arena.name} "
                                f"(0..{arena.width_m} m, 0..{arena.height_m} m)")
         self.world = World(arena, 1, mode, noise, physics_hz)
         self.world.reset(np.array([pose], dtype=float), [as_seed(seed)])
         self.arena = arena
+        self.task = make_task(task, arena)
+        self.task.reset(self.world.x, self.world.y)
+        self.event = -1
 
+    # -- the contract
     def read(self) -> Frame:
         prox, light = self.world.read()
         return Frame(self.world.t_ns, prox[0], light[0])
@@ -309,8 +294,22 @@ class SimRobot:
         self.world.drive(np.array([left]), np.array([right]))
 
     def wait(self, seconds: float) -> None:
-        self.world.advance(seconds)
+        if not seconds >= 0:
+            raise ValueError(f"wait needs seconds >= 0, got {seconds!r}")
+        events = self.world.advance(seconds)
+        self.event = int(self.task.step(self.world.x, self.world.y, events.collision)[0])
 
+    def truth(self) -> Truth:
+        x, y, h = self.pose
+        return Truth(x, y, h, self.collisions, int(self.task.score[0]))
+
+    def travel(self) -> tuple[float, float]:
+        return self.wheel_travel_m
+
+    def close(self) -> None:
+        self.world.close()
+
+    # -- what the simulator knows besides (tests, the fake robot's firmware)
     @property
     def pose(self) -> tuple[float, float, float]:
         """True pose: x_m, y_m, heading_deg."""
@@ -328,11 +327,13 @@ class SimRobot:
 
     @property
     def collision(self) -> bool:
+        """Whether contact began in the last ``wait``."""
         return bool(self.world.events.collision[0])
 
     @property
     def hit(self) -> int:
-        return int(self.world.events.hit[0])
+        """The lamp hit in the last ``wait``, or -1 (the lamp task's event)."""
+        return self.event if self.task.name == "lamps" else -1
 
     @property
     def collisions(self) -> int:
@@ -340,10 +341,7 @@ class SimRobot:
 
     @property
     def hits(self) -> int:
-        return int(self.world.hits[0])
-
-    def close(self) -> None:
-        self.world.close()
+        return int(self.task.score[0]) if self.task.name == "lamps" else 0
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:

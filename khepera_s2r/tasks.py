@@ -1,0 +1,117 @@
+"""What the robot is asked to do, apart from the world's physics (as dm_control keeps its tasks
+apart from its physics): per step a task looks at where N robots are and whether they touched a
+solid, counts what it rewards and gives the fitness (lower is better). The batched evaluator, the
+single simulated robot and a tracked real run use the same objects. Numpy only: no simulator.
+
+- ``LampTask`` (``lamps``, the paper's): find the lamps. A hit is the robot's centre entering
+  ``HIT_RADIUS_M`` of a lit lamp; that lamp counts again once the robot has been ``REARM_RADIUS_M``
+  away. F = C/S + (S - (S/10) H)/S.
+- ``AvoidTask`` (``avoid``): explore without touching anything. The score is the number of
+  ``CELL_M`` grid cells the centre has visited; F = (S/50) C/S + 1 - V/V_max, so a collision costs
+  as much as two cells.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+HIT_RADIUS_M = 0.10     # a hit: the robot's centre enters 10 cm of a lit lamp ...
+REARM_RADIUS_M = 0.20   # ... and the lamp counts again once the robot is 20 cm away
+CELL_M = 0.10           # the avoid task's grid
+
+
+def lamp_fitness(collisions, hits, steps: int):
+    """The paper's F = w1 C / S + (S - w2 H) / S with w1 = 1, w2 = S / 10; lower is better."""
+    c, h = np.asarray(collisions, float), np.asarray(hits, float)
+    return c / steps + (steps - (steps / 10) * h) / steps
+
+
+class LampTask:
+    name, score_name = "lamps", "hits"
+
+    def __init__(self, lamps_xy, index=None):
+        """``lamps_xy`` (L, 2) the lit lamps; ``index`` their numbers in the arena (events name them)."""
+        self.lamps = np.asarray(lamps_xy, float).reshape(-1, 2)
+        self.index = np.arange(len(self.lamps)) if index is None else np.asarray(index, int)
+
+    @classmethod
+    def for_arena(cls, arena) -> "LampTask":
+        lit = [i for i, lp in enumerate(arena.lamps) if lp.on]
+        return cls([[arena.lamps[i].x_m, arena.lamps[i].y_m] for i in lit], lit)
+
+    def distances(self, x, y) -> np.ndarray:
+        """(N, L) from robot centres to the lit lamps."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        return np.hypot(self.lamps[:, 0] - x[:, None], self.lamps[:, 1] - y[:, None])
+
+    def reset(self, x, y) -> None:
+        # a robot placed at a lamp has not reached it: that lamp counts once it has left
+        self.armed = self.distances(x, y) >= HIT_RADIUS_M
+        self.score = np.zeros(len(self.armed), int)
+
+    def step(self, x, y, collided) -> np.ndarray:
+        """This step's event per robot: the number of the lamp hit, or -1."""
+        event = np.full(len(self.armed), -1)
+        if len(self.lamps) == 0:
+            return event
+        dist = self.distances(x, y)
+        new = self.armed & (dist < HIT_RADIUS_M)
+        self.armed = (self.armed & ~new) | (dist > REARM_RADIUS_M)
+        any_new = new.any(axis=1)
+        event[any_new] = self.index[new[any_new].argmax(axis=1)]
+        self.score += any_new
+        return event
+
+    def fitness(self, collisions, steps: int) -> np.ndarray:
+        return lamp_fitness(collisions, self.score, steps)
+
+
+class AvoidTask:
+    name, score_name = "avoid", "cells"
+
+    def __init__(self, width_m: float, height_m: float, cell_m: float = CELL_M):
+        self.nx, self.ny = max(1, int(np.ceil(width_m / cell_m))), max(1, int(np.ceil(height_m / cell_m)))
+        self.cell_m = cell_m
+
+    @classmethod
+    def for_arena(cls, arena) -> "AvoidTask":
+        return cls(arena.width_m, arena.height_m)
+
+    def _cells(self, x, y) -> np.ndarray:
+        i = np.clip((np.asarray(x) / self.cell_m).astype(int), 0, self.nx - 1)
+        j = np.clip((np.asarray(y) / self.cell_m).astype(int), 0, self.ny - 1)
+        return j * self.nx + i
+
+    def reset(self, x, y) -> None:
+        self.visited = np.zeros((len(x), self.nx * self.ny), bool)
+        self.visited[np.arange(len(x)), self._cells(x, y)] = True
+        self.score = np.ones(len(x), int)
+
+    def step(self, x, y, collided) -> np.ndarray:
+        """This step's event per robot: the index of a cell visited for the first time, or -1."""
+        rows, cells = np.arange(len(self.visited)), self._cells(x, y)
+        new = ~self.visited[rows, cells]
+        self.visited[rows, cells] = True
+        self.score += new
+        return np.where(new, cells, -1)
+
+    def fitness(self, collisions, steps: int) -> np.ndarray:
+        c = np.asarray(collisions, float)
+        return (steps / 50) * c / steps + 1.0 - self.score / (self.nx * self.ny)
+
+
+def nearest_lamp(arena, pose) -> tuple[int, float] | None:
+    """(number, distance in metres) of the lit lamp of ``arena`` nearest to ``pose``, or None."""
+    lit = [(float(np.hypot(lp.x_m - pose[0], lp.y_m - pose[1])), i)
+           for i, lp in enumerate(arena.lamps) if lp.on]
+    if not lit:
+        return None
+    d, i = min(lit)
+    return i, d
+
+
+TASKS = {LampTask.name: LampTask, AvoidTask.name: AvoidTask}
+
+
+def make_task(name: str, arena):
+    return TASKS[name].for_arena(arena)
