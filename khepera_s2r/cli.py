@@ -172,7 +172,7 @@ def cmd_assess(args) -> None:
 def cmd_fake_robot(args) -> None:
     import signal
 
-    from .hardware.fake_link import FakeSettings, LineFaults, PtyFakeRobot
+    from .sim.fake_link import FakeSettings, LineFaults, PtyFakeRobot
     from .sim.world import parse_pose
 
     faults = LineFaults(drop=args.drop, corrupt=args.corrupt, latency_s=args.latency,

@@ -14,13 +14,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..hardware import protocol
+from ..hardware.protocol import ADC_MAX, INT32, PWM_MAX, ProtocolError
+from ..hardware.tracker import TRACKER_TURRET, tracker_values
 from ..robot import profile
-from . import protocol
-from .protocol import ADC_MAX, INT32, PWM_MAX, ProtocolError
-from .tracker import TRACKER_TURRET, tracker_values
 
 if TYPE_CHECKING:
-    from ..sim.world import SimRobot
+    from .world import SimRobot
 
 # What the firmware says and starts with (the reference table and the K-Team FAQ; not robot
 # calibration, so not in the profile).

@@ -5,7 +5,7 @@ real cable injected on the way back:
 - ``PtyFakeRobot``: the fake on a pseudo-terminal (``khepera-s2r fake-robot`` serves one).
 - ``khepera-sim://?arena=paper&seed=0&pose=0.5,0.5,0&lamps=on&drop=0.01``: the same fake in-process
   through ``serial.serial_for_url``; the port's ``.fake`` is its ``FakeKhepera``. Importing
-  ``khepera_s2r.hardware`` registers the scheme, so ``SerialRobot("khepera-sim://...")`` just works.
+  ``khepera_s2r`` registers the scheme, so ``SerialRobot("khepera-sim://...")`` just works.
 
 Time: simulated time is the wall-clock time since the fake started, rounded down to a tick. The
 owner's loop wakes every tick, so the robot moves (and a position move finishes) with nobody asking.
@@ -34,7 +34,7 @@ from serial.serialutil import Timeout, to_bytes
 from ..errors import InputError
 from ..seeding import LINK, as_seed, rng
 from .fake_robot import BANNER, FakeKhepera
-from .protocol import MAX_LINE
+from ..hardware.protocol import MAX_LINE
 
 URL_SCHEME = "khepera-sim"
 MAX_PENDING = 4096     # bytes held for a host that stops reading; beyond, a UART FIFO overflows
@@ -109,7 +109,7 @@ class FakeSettings:
         """``khepera-sim://?key=value&...``: the keys are the ``fake-robot`` flags (``arena``,
         ``pose``, ``seed``, ``lamps``, ``drop``, ``corrupt``, ``latency``, ``stall-at``, ``stall-for``,
         ``disconnect-at``) plus ``noise``, ``mode`` and ``banner``; on/off for the switches."""
-        from ..sim.world import parse_pose
+        from .world import parse_pose
 
         parts = urlsplit(url)
         if parts.scheme != URL_SCHEME or parts.netloc or parts.path not in ("", "/"):
@@ -158,9 +158,10 @@ class FakeSettings:
 
 
 def make_fake(settings: FakeSettings) -> FakeKhepera:
-    # Imported here: the simulator loads PyBullet, which the rest of the hardware package never needs.
-    from ..sim.arena import load_arena
-    from ..sim.world import SimRobot
+    # Imported here: the simulator loads PyBullet, which opening a khepera-sim:// URL needs but
+    # importing this module (the URL handler) does not.
+    from .arena import load_arena
+    from .world import SimRobot
 
     if isinstance(settings.seed, bool) or not isinstance(settings.seed, int) or settings.seed < 0:
         raise InputError("fake robot", f"must be an integer >= 0, got {settings.seed!r}", "seed")
@@ -453,13 +454,3 @@ class KheperaSimSerial(SerialBase):
 def serial_class_for_url(url: str):
     """pyserial's hook: the class that opens ``url``."""
     return url, KheperaSimSerial
-
-
-def register_url_handler() -> None:
-    """Make ``serial.serial_for_url("khepera-sim://...")`` find this module. pyserial imports
-    ``<package>.protocol_<scheme>``; no file can be named with the scheme's hyphen, so this module
-    is entered in ``sys.modules`` under that name."""
-    package = __name__.rpartition(".")[0]
-    sys.modules.setdefault(f"{package}.protocol_{URL_SCHEME}", sys.modules[__name__])
-    if package not in serial.protocol_handler_packages:
-        serial.protocol_handler_packages.append(package)
