@@ -103,6 +103,7 @@ def cmd_simulate(args) -> None:
     from .sim.arena import load_arena
     from .sim.world import parse_pose
     from .simulate import simulate
+    from .tasks import TASKS
 
     import numpy as np
 
@@ -118,16 +119,20 @@ def cmd_simulate(args) -> None:
             "perceptrons": str(args.perceptrons or "calibration/default.json"),
             "calibration": str(args.calibration or ""), "start_pose": list(map(float, pose))})
     try:
-        res = simulate(prog, det, arena, pose, root, args.steps, args.period, log, args.mode)
+        res = simulate(prog, det, arena, pose, root, args.steps, args.period, log, args.mode,
+                       task=args.task)
     finally:
         if log:
             log.close()
     out = {k: res[k] for k in ("fitness", "hits", "collisions", "steps")}
+    if args.task != "lamps":   # the task's count: cells visited
+        out[TASKS[args.task].score_name] = out.pop("hits")
     out["start_pose"] = dict(zip(("x_m", "y_m", "heading_deg"), map(float, pose)))
     if args.json:
         _json(out)
     else:
-        print(f"fitness {out['fitness']:.4f}  hits {out['hits']}  collisions {out['collisions']}  "
+        score = TASKS[args.task].score_name
+        print(f"fitness {out['fitness']:.4f}  {score} {out[score]}  collisions {out['collisions']}  "
               f"({args.steps} steps from x={pose[0]:.2f} y={pose[1]:.2f} heading={pose[2]:.0f})")
         if args.log:
             print(f"log: {args.log}")
@@ -140,17 +145,20 @@ def cmd_evolve(args) -> None:
     from .evolve.loop import Settings
     from .evolve.run import run
     from .sim.arena import load_arena
+    from .tasks import TASKS
 
     settings = Settings(population=args.population, generations=args.generations,
-                        steps=args.steps, seed=args.seed)
-    out = Path(args.resume or args.out or f"runs/evolve-seed{args.seed}")
+                        steps=args.steps, seed=args.seed, task=args.task)
+    default = f"runs/evolve-seed{args.seed}" if args.task == "lamps" else f"runs/{args.task}-seed{args.seed}"
+    out = Path(args.resume or args.out or default)
     champ = run(settings, load_arena(args.arena), load_detectors(args.perceptrons), out,
                 args.workers, args.scheduler, resume=bool(args.resume), progress=not args.quiet)
+    score = TASKS[settings.task].score_name
     print(f"champion (generation {champ['generation']}, fitness {champ['fitness']:.4f}, "
-          f"{champ['hits']} hits, {champ['collisions']} collisions):")
+          f"{champ[score]} {score}, {champ['collisions']} collisions):")
     print(f"  {champ['program']}")
     h = champ["held_out"]
-    print(f"held-out ({h['trials']} trials): mean hits {h['mean_hits']:.2f}, "
+    print(f"held-out ({h['trials']} trials): mean {score} {h['mean_' + score]:.2f}, "
           f"mean collisions {h['mean_collisions']:.2f}")
     print(f"results in {out}/")
 
@@ -162,7 +170,7 @@ def cmd_assess(args) -> None:
 
     result = assessment([_program(p) for p in args.programs], list(args.programs),
                         load_detectors(args.perceptrons, args.calibration), load_arena(args.arena),
-                        args.steps, args.seed, args.trials, args.random, args.workers)
+                        args.steps, args.seed, args.trials, args.random, args.workers, args.task)
     _json(result) if args.json else print(assessment_text(result))
 
 
@@ -262,6 +270,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.set_defaults(fn=fn)
         return sp
 
+    def task(sp_):
+        sp_.add_argument("--task", choices=("lamps", "avoid"), default="lamps",
+                         help="lamps: find the lamps (the paper's); avoid: explore without collisions")
+
     sp = add("sense", cmd_sense, "print one sensor frame of the simulated robot at a pose")
     sp.add_argument("--pose", required=True, help="X,Y,DEG: metres from the lower-left inner corner, heading CCW from +x")
     sp.add_argument("--arena", default="paper", help="built-in arena name or arena TOML file")
@@ -296,6 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--calibration", help="a room calibration file (refit thresholds)")
     sp.add_argument("--log", help="write the life to this MCAP file")
     sp.add_argument("--json", action="store_true")
+    task(sp)
 
     sp = add("evolve", cmd_evolve, "evolve a controller (the paper's experiment by default)")
     sp.add_argument("--population", type=int, default=100)
@@ -309,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--resume", metavar="DIR", help="continue the evolution in DIR")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    task(sp)
 
     sp = add("assess", cmd_assess, "compare programs on held-out trials against random programs")
     sp.add_argument("programs", nargs="+", help=".sexp programs or champion.json files")
@@ -321,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--perceptrons")
     sp.add_argument("--calibration")
     sp.add_argument("--json", action="store_true")
+    task(sp)
 
     # hardware commands
     sp = add("fake-robot", cmd_fake_robot, "serve a simulated Khepera on a pseudo-terminal "

@@ -6,9 +6,9 @@ single simulated robot and a tracked real run use the same objects. Numpy only: 
 - ``LampTask`` (``lamps``, the paper's): find the lamps. A hit is the robot's centre entering
   ``HIT_RADIUS_M`` of a lit lamp; that lamp counts again once the robot has been ``REARM_RADIUS_M``
   away. F = C/S + (S - (S/10) H)/S.
-- ``AvoidTask`` (``avoid``): explore without touching anything. The score is the number of
-  ``CELL_M`` grid cells the centre has visited; F = (S/50) C/S + 1 - V/V_max, so a collision costs
-  as much as two cells.
+- ``AvoidTask`` (``avoid``): explore without touching anything. The score V is the number of
+  ``CELL_M`` grid cells the centre has visited, of V_max in the arena; F = (2 C + V_max - V) / V_max,
+  so a collision costs as much as two cells.
 """
 
 from __future__ import annotations
@@ -96,8 +96,8 @@ class AvoidTask:
         return np.where(new, cells, -1)
 
     def fitness(self, collisions, steps: int) -> np.ndarray:
-        c = np.asarray(collisions, float)
-        return (steps / 50) * c / steps + 1.0 - self.score / (self.nx * self.ny)
+        cells = self.nx * self.ny
+        return (2 * np.asarray(collisions, float) + cells - self.score) / cells
 
 
 def nearest_lamp(arena, pose) -> tuple[int, float] | None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from khepera_s2r.control.program import (
-    ACTIONS, CONDITIONS, FUNCTIONS, MAX_DEPTH, SYMBOLS, TERMINALS, CompiledBatch, Cursor, Program,
+    TERMINAL_SPEEDS, CONDITIONS, FUNCTIONS, MAX_DEPTH, SYMBOLS, TERMINALS, CompiledBatch, Cursor, Program,
     compile_program, crossover, decision_mask, mutate, ramped_half_and_half, random_program,
     wheel_speeds, wheel_speeds_batch)
 from khepera_s2r.errors import InputError
@@ -121,10 +121,10 @@ def test_load_errors_name_the_file(tmp_path, name, content, problem):
 
 def test_action_speeds_follow_the_profile():
     c = profile().command_max_units
-    assert ACTIONS["MF"] == (c, c) and ACTIONS["ST"] == (0, 0)
-    assert ACTIONS["TL"] == (-(c // 2), c // 2) and ACTIONS["TR"] == (c // 2, -(c // 2))
+    assert TERMINAL_SPEEDS["MF"] == (c, c) and TERMINAL_SPEEDS["ST"] == (0, 0)
+    assert TERMINAL_SPEEDS["TL"] == (-(c // 2), c // 2) and TERMINAL_SPEEDS["TR"] == (c // 2, -(c // 2))
     for t in ("TL", "TR", "MF", "ST"):
-        assert wheel_speeds(A[t], 0.3, 0.9) == ACTIONS[t]
+        assert wheel_speeds(A[t], 0.3, 0.9) == TERMINAL_SPEEDS[t]
     assert wheel_speeds(A["RM"], 0.0, np.nextafter(1.0, 0)) == (-c, c)
 
 

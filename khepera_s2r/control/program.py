@@ -51,11 +51,11 @@ _RM = TERMINALS.index("RM")
 _CODE = {s: i for i, s in enumerate(SYMBOLS)}
 
 _C = profile().command_max_units
-ACTIONS: dict[str, tuple[int, int] | None] = {
+TERMINAL_SPEEDS: dict[str, tuple[int, int] | None] = {
     "TL": (-(_C // 2), _C // 2), "TR": (_C // 2, -(_C // 2)), "MF": (_C, _C),
     "RM": None,  # random: see wheel_speeds
     "ST": (0, 0)}
-_SPEEDS = np.array([ACTIONS[t] or (0, 0) for t in TERMINALS], dtype=np.int64)
+_SPEEDS = np.array([TERMINAL_SPEEDS[t] or (0, 0) for t in TERMINALS], dtype=np.int64)
 
 
 def wheel_speeds(action_code: int, u_left: float, u_right: float) -> tuple[int, int]:
@@ -79,7 +79,7 @@ def decision_mask(decisions: np.ndarray) -> np.ndarray:
     return np.packbits(np.asarray(decisions, dtype=bool), axis=-1, bitorder="little")[..., 0]
 
 
-_TOKEN = re.compile(r"\s+|;[^\n]*|\(|\)|[^\s();]+")
+_LEXEME = re.compile(r"\s+|;[^\n]*|\(|\)|[^\s();]+")
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ class Program:
         ``InputError`` naming ``where:line:column`` and the problem."""
         line_starts = [0] + [m.end() for m in re.finditer("\n", text)]
         tokens = []
-        for m in _TOKEN.finditer(text):
+        for m in _LEXEME.finditer(text):
             if not (m.group().isspace() or m.group().startswith(";")):
                 tokens.append((m.group(), m.start()))
 

@@ -20,7 +20,7 @@ from ..errors import InputError, KheperaError
 from ..files import load_json, write_atomic
 from ..seeding import child, rng
 from ..sim.arena import Arena
-from ..tasks import REARM_RADIUS_M
+from ..tasks import REARM_RADIUS_M, TASKS
 from .executors import evaluate_population
 from .fitness import Life, Results, evaluate
 
@@ -44,6 +44,7 @@ class Settings:
     max_depth: int = MAX_DEPTH
     init_min_depth: int = 2
     init_max_depth: int = 6
+    task: str = "lamps"          # what a life is scored on (khepera_s2r.tasks)
 
     def __post_init__(self):
         if self.population < 2 or self.generations < 1 or self.steps < 1:
@@ -52,6 +53,8 @@ class Settings:
             raise KheperaError("reproduction + crossover + mutation must add up to 1")
         if not 0 < self.keep <= 1:
             raise KheperaError("keep must be in (0, 1]")
+        if self.task not in TASKS:
+            raise KheperaError(f"task {self.task!r} is not one of {', '.join(TASKS)}")
 
 
 def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1) -> np.ndarray:
@@ -134,7 +137,7 @@ class Evolution:
                  executor=None, workers: int = 1):
         self.settings, self.arena, self.detectors = settings, arena, detectors
         self.out, self.executor, self.workers = Path(out), executor, workers
-        self.life = Life(arena, settings.steps, settings.period_s)
+        self.life = Life(arena, settings.steps, settings.period_s, task=settings.task)
         self.history: list[Generation] = []
         self.population: list[Program] = []
         self.generation = 0
@@ -210,9 +213,10 @@ class Evolution:
 
 def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: int,
            seed: int, trials: int = 20, period_s: float = 0.1, executor=None,
-           workers: int = 1) -> dict[str, np.ndarray]:
-    """Hits and collisions (programs, trials) on held-out start poses and seeds."""
-    life = Life(arena, steps, period_s)
+           workers: int = 1, task: str = "lamps") -> dict[str, np.ndarray]:
+    """The task's count (``hits``) and collisions (programs, trials) on held-out start poses and
+    seeds."""
+    life = Life(arena, steps, period_s, task=task)
     hits = np.zeros((len(programs), trials), int)
     cols = np.zeros((len(programs), trials), int)
     for k, (pose, ss) in enumerate(held_out_trials(seed, arena, trials)):

@@ -18,6 +18,7 @@ from ..files import write_atomic
 from ..logbook import LogWriter
 from ..sim.arena import Arena
 from .executors import dask_executor, local_pool
+from ..tasks import TASKS
 from .loop import CHECKPOINT, Evolution, Settings, assess
 
 HISTORY_FIELDS = ["generation", "best_fitness", "mean_fitness", "median_fitness", "mean_hits",
@@ -79,17 +80,19 @@ def finish(evo: Evolution, out: Path) -> dict:
     s = evo.settings
     champ, last = evo.champion()
     held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
-                  s.period_s, evo.executor, evo.workers)
+                  s.period_s, evo.executor, evo.workers, s.task)
+    score = TASKS[s.task].score_name
     champion = {
         "format": "khepera-s2r.champion", "version": __version__, "program": str(champ),
         "depth": champ.depth, "size": champ.size,
         "fitness": last.best_fitness, "generation": last.generation, "settings": asdict(s), "arena": evo.arena.describe(),
         "perceptrons": evo.detectors.to_json(),
-        "held_out": {"trials": HELD_OUT_TRIALS, "mean_hits": float(held["hits"].mean()),
+        "task": s.task,
+        "held_out": {"trials": HELD_OUT_TRIALS, f"mean_{score}": float(held["hits"].mean()),
                      "mean_collisions": float(held["collisions"].mean())},
     }
     res = evo.replay(len(evo.history) - 1)   # its life in the last generation, re-lived
-    champion["hits"], champion["collisions"] = int(res.hits[0]), int(res.collisions[0])
+    champion[score], champion["collisions"] = int(res.hits[0]), int(res.collisions[0])
     write_atomic(out / "champion.json", json.dumps(champion, indent=1) + "\n")
     _plots(evo, out)
     _log(evo, out)
@@ -155,4 +158,4 @@ def _log(evo: Evolution, out: Path) -> None:
             log.write_generation(t, {k: getattr(row, k) for k in HISTORY_FIELDS})
         # the replay's clock starts after the evolution's
         simulate(prog, evo.detectors, evo.arena, pose, seed, evo.settings.steps,
-                 evo.settings.period_s, log=log, t0_ns=t)
+                 evo.settings.period_s, log=log, t0_ns=t, task=evo.settings.task)

@@ -38,7 +38,7 @@ COMMAND_END = b"\n"                 # what the host sends
 
 _INT = re.compile(r"[+-]?[0-9]+\Z")
 _VERSION = re.compile(r"[0-9]+(\.[0-9]+)*\Z")
-_TOKEN = re.compile(r"[!-+\--~]+\Z")  # printable ASCII without space or comma: a turret token
+_TURRET_TOKEN = re.compile(r"[!-+\--~]+\Z")  # printable ASCII without space or comma: a turret token
 
 
 class ProtocolError(KheperaError):
@@ -114,7 +114,7 @@ def _arg_problem(cmd: Command, args: tuple[Value, ...]) -> tuple[str, str] | Non
         if not lo <= args[0] <= hi:
             return "range", f"T turret id {args[0]} is outside {lo}..{hi}"
         for a in args[1:]:
-            if isinstance(a, str) and not _TOKEN.match(a):
+            if isinstance(a, str) and not _TURRET_TOKEN.match(a):
                 return "garbled", f"T token {a!r} is not printable ASCII without spaces or commas"
         return None
     if len(args) != len(cmd.args):

@@ -1,0 +1,88 @@
+"""The tasks, apart from the physics: the lamp task's hits and re-arming, the avoid task's cells
+and fitness, both through the batched evaluator and the single robot, and ``evolve --task avoid``
+end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from khepera_s2r.control.perceptron import load_detectors
+from khepera_s2r.control.program import Program, ramped_half_and_half
+from khepera_s2r.control.runner import Runner
+from khepera_s2r.evolve.fitness import Life, evaluate
+from khepera_s2r.sim.arena import Lamp, load_arena
+from khepera_s2r.sim.world import SimRobot
+from khepera_s2r.tasks import (CELL_M, HIT_RADIUS_M, REARM_RADIUS_M, AvoidTask, LampTask,
+                               lamp_fitness, make_task, nearest_lamp)
+
+PAPER = load_arena("paper")
+
+
+def test_a_lamp_counts_on_entry_and_again_only_after_leaving_the_rearm_radius():
+    task = LampTask([[0.5, 0.5]])
+    task.reset(np.array([0.8]), np.array([0.5]))
+    path = [0.65, 0.59, 0.55, 0.62, 0.69, 0.71, 0.55]   # in, out to 19 cm, back, out to 21 cm, in
+    events = [int(task.step(np.array([x]), np.array([0.5]), np.array([False]))[0]) for x in path]
+    assert events == [-1, 0, -1, -1, -1, -1, 0] and task.score.tolist() == [2]
+    assert (HIT_RADIUS_M, REARM_RADIUS_M) == (0.10, 0.20)
+
+
+def test_a_robot_placed_at_a_lamp_has_not_reached_it():
+    task = LampTask([[0.5, 0.5]])
+    task.reset(np.array([0.52]), np.array([0.5]))
+    assert task.step(np.array([0.51]), np.array([0.5]), np.array([False]))[0] == -1
+
+
+def test_lamp_events_name_the_arenas_lamp_even_with_one_off():
+    arena = load_arena("paper")
+    arena = type(arena)(**{**arena.__dict__, "lamps": (Lamp(0.15, 0.85, on=False), Lamp(0.85, 0.15))})
+    task = LampTask.for_arena(arena)
+    task.reset(np.array([0.5]), np.array([0.5]))
+    assert task.step(np.array([0.85]), np.array([0.2]), np.array([False]))[0] == 1
+    assert nearest_lamp(arena, (0.8, 0.2, 0)) == (1, pytest.approx(np.hypot(0.05, 0.05)))
+
+
+def test_the_avoid_task_counts_each_cell_once_and_charges_collisions():
+    task = AvoidTask(1.0, 1.0)
+    task.reset(np.array([0.05, 0.05]), np.array([0.05, 0.05]))
+    for x in (0.05, 0.15, 0.12, 0.25):
+        task.step(np.array([x, 0.05]), np.array([0.05, 0.05]), np.array([False, False]))
+    assert task.score.tolist() == [3, 1] and CELL_M == 0.10
+    f = task.fitness(np.array([0, 2]), 2000)
+    assert f[0] == pytest.approx(1 - 3 / 100)
+    assert f[1] == pytest.approx((2 * 2 + 100 - 1) / 100)   # a collision costs two cells
+    assert lamp_fitness(4, 10, 2000) == pytest.approx(4 / 2000)
+
+
+@pytest.mark.parametrize("task", ["lamps", "avoid"])
+def test_the_batched_evaluator_scores_a_task_as_the_single_robot_does(task):
+    det = load_detectors()
+    programs = ramped_half_and_half(np.random.default_rng(8), 4) + [
+        Program.parse("(IOF (IOL TR TL) (IOL TR (IOR TL MF)))")]
+    seeds = [np.random.SeedSequence(5, spawn_key=(i,)) for i in range(len(programs))]
+    life = Life(PAPER, steps=300, task=task)
+    batch = evaluate(programs, det, life, (0.4, 0.6, 30.0), seeds)
+    for i, prog in enumerate(programs):
+        with SimRobot(PAPER, (0.4, 0.6, 30.0), seeds[i], task=task) as robot:
+            runner = Runner(prog, det, seeds[i])
+            for _ in range(life.steps):
+                runner.step(robot)
+                robot.wait(life.period_s)
+            truth = robot.truth()
+            assert (truth.hits, truth.collisions) == (batch.hits[i], batch.collisions[i])
+            assert robot.task.fitness([truth.collisions], life.steps)[0] == batch.fitness[i]
+    assert make_task(task, PAPER).name == task
+
+
+def test_evolve_task_avoid_end_to_end(cli, tmp_path):
+    out = tmp_path / "avoid"
+    r = cli("evolve", "--task", "avoid", "--population", 8, "--generations", 2, "--steps", 150,
+            "--workers", 1, "--quiet", "--out", out, timeout=300)
+    assert r.returncode == 0, r.stderr
+    champ = json.loads((out / "champion.json").read_text())
+    assert champ["task"] == "avoid" and champ["settings"]["task"] == "avoid"
+    assert champ["fitness"] == pytest.approx((2 * champ["collisions"] + 100 - champ["cells"]) / 100)
+    assert "mean_cells" in champ["held_out"] and "cells" in r.stdout
+    s = cli("simulate", out / "champion.json", "--task", "avoid", "--steps", 150, "--json")
+    assert s.returncode == 0 and "cells" in json.loads(s.stdout)
