@@ -144,6 +144,37 @@ def _fewest_errors(o: np.ndarray, truth: np.ndarray, start: float) -> float:
     return float(cand[best[np.argmin(np.abs(cand[best] - start))]])
 
 
+def _room_shift(det: Detectors, out, light, amb, perceptrons: str):
+    """From the ambient frames: each detector's light shift, the target detectors' p99 guard, and
+    the room's statistics (module docstring, rules 1 and 2)."""
+    shift, guard = np.zeros(8), np.full(8, -np.inf)
+    if not amb.any():
+        return shift, guard, None
+    ref_mean, ref_p99 = _reference(det, perceptrons)
+    room_mean = light[amb].mean(axis=0)
+    shift = det.weights[:, 8:] @ ((room_mean - ref_mean) / profile().light_max)
+    p99 = np.quantile(out[amb], GUARD_QUANTILE, axis=0)
+    guard[TARGETS.start:] = (p99 - ref_p99)[TARGETS.start:]
+    room = {"light_mean": room_mean.round(3).tolist(),
+            "output_mean": out[amb].mean(axis=0).round(6).tolist(),
+            "output_p99": p99.round(6).tolist()}
+    return shift, guard, room
+
+
+def _row(k: int, det: Detectors, new, rule, old_dec, new_dec, amb, labelled, truth) -> dict:
+    """One detector's line of the report: thresholds, rule, firing and accuracy before and after."""
+    row = {"detector": CONDITIONS[k], "old": float(det.thresholds[k]), "new": round(float(new[k]), 8),
+           "rule": rule[k], "ambient_firing_before": None, "ambient_firing_after": None,
+           "labelled_accuracy_before": None, "labelled_accuracy_after": None}
+    if amb.any():
+        row["ambient_firing_before"] = float(old_dec[amb, k].mean())
+        row["ambient_firing_after"] = float(new_dec[amb, k].mean())
+    if k in TARGETS and labelled.any():
+        row["labelled_accuracy_before"] = float((old_dec[labelled, k] == truth[labelled, k]).mean())
+        row["labelled_accuracy_after"] = float((new_dec[labelled, k] == truth[labelled, k]).mean())
+    return row
+
+
 def refit(det: Detectors, recordings: Sequence[Recording], perceptrons: str,
           created: str | None = None) -> Refit:
     """New thresholds for the room the recordings were made in (see the module docstring);
@@ -154,45 +185,21 @@ def refit(det: Detectors, recordings: Sequence[Recording], perceptrons: str,
     light = np.concatenate([r.light for r in recordings])
     lab = np.concatenate([r.labels for r in recordings])
     out, old_dec = det.decide(prox, light)
-    amb = lab == 0
-    labelled = ~amb
+    amb, labelled = lab == 0, lab != 0
     base = base_thresholds(det)
-    shift = np.zeros(8)
-    guard = np.full(8, -np.inf)
-    room = None
-    if amb.any():
-        ref_mean, ref_p99 = _reference(det, perceptrons)
-        room_mean = light[amb].mean(axis=0)
-        shift = det.weights[:, 8:] @ ((room_mean - ref_mean) / profile().light_max)
-        p99 = np.quantile(out[amb], GUARD_QUANTILE, axis=0)
-        guard[TARGETS.start:] = (p99 - ref_p99)[TARGETS.start:]
-        room = {"light_mean": room_mean.round(3).tolist(),
-                "output_mean": out[amb].mean(axis=0).round(6).tolist(),
-                "output_p99": p99.round(6).tolist()}
+    shift, guard, room = _room_shift(det, out, light, amb, perceptrons)
     new = base + np.maximum(shift, guard)
-    rule = ["light shift" if g <= s else "p99 guard" for s, g in zip(shift, guard)]
-    if not amb.any():
-        rule = ["kept (no ambient frames)"] * 8
+    rule = (["light shift" if g <= s else "p99 guard" for s, g in zip(shift, guard)]
+            if amb.any() else ["kept (no ambient frames)"] * 8)
     truth = np.zeros((len(lab), 8), bool)
     for s in range(4):
         truth[lab == 1 + s, 4 + s] = True
-    for k in TARGETS:
+    for k in TARGETS:   # rule 3: labelled frames
         if labelled.any() and ((out[labelled, k] > new[k]) != truth[labelled, k]).any():
             new[k] = _fewest_errors(out[:, k], truth[:, k], new[k])
             rule[k] = "labelled frames"
     new_dec = out > new
-    rows = []
-    for k, name in enumerate(CONDITIONS):
-        row = {"detector": name, "old": float(det.thresholds[k]), "new": round(float(new[k]), 8),
-               "rule": rule[k], "ambient_firing_before": None, "ambient_firing_after": None,
-               "labelled_accuracy_before": None, "labelled_accuracy_after": None}
-        if amb.any():
-            row["ambient_firing_before"] = float(old_dec[amb, k].mean())
-            row["ambient_firing_after"] = float(new_dec[amb, k].mean())
-        if k in TARGETS and labelled.any():
-            row["labelled_accuracy_before"] = float((old_dec[labelled, k] == truth[labelled, k]).mean())
-            row["labelled_accuracy_after"] = float((new_dec[labelled, k] == truth[labelled, k]).mean())
-        rows.append(row)
+    rows = [_row(k, det, new, rule, old_dec, new_dec, amb, labelled, truth) for k in range(8)]
     frames = {name: int((lab == i).sum()) for i, name in enumerate(LABELS) if (lab == i).any()}
     calibration = {
         "method": METHOD, "perceptrons": perceptrons,

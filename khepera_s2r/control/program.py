@@ -152,67 +152,7 @@ class Program:
     def parse(cls, text: str, where: str = "<text>", max_depth: int = MAX_DEPTH) -> "Program":
         """Parse an S-expression such as ``(IOL (IOF ST RM) (PROG2 MF TL))`` strictly; errors are
         ``InputError`` naming ``where:line:column`` and the problem."""
-        line_starts = [0] + [m.end() for m in re.finditer("\n", text)]
-        tokens = []
-        for m in _LEXEME.finditer(text):
-            if not (m.group().isspace() or m.group().startswith(";")):
-                tokens.append((m.group(), m.start()))
-
-        def fail(pos: int, problem: str):
-            line = bisect_right(line_starts, pos)
-            raise InputError(f"{where}:{line}:{pos - line_starts[line - 1] + 1}", problem)
-
-        if not tokens:
-            fail(len(text), "empty program")
-        nodes: list[int] = []
-        k = 0
-
-        def expr(depth: int) -> None:
-            nonlocal k
-            tok, pos = tokens[k]
-            if depth > max_depth:
-                fail(pos, f"program deeper than the maximum depth {max_depth}")
-            k += 1
-            if tok == ")":
-                fail(pos, "unexpected ')'")
-            if tok != "(":
-                if tok in _CODE and _CODE[tok] < _NF:
-                    fail(pos, f"function {tok} needs parentheses and 2 arguments: ({tok} a b)")
-                nodes.append(symbol(tok, pos))
-                return
-            if k == len(tokens):
-                fail(pos, "'(' is never closed")
-            head, hpos = tokens[k]
-            k += 1
-            if head in "()":
-                fail(hpos, f"expected a function name after '(', got '{head}'")
-            code = symbol(head, hpos)
-            if code >= _NF:
-                fail(hpos, f"terminal {head} takes no arguments; write it without parentheses")
-            nodes.append(code)
-            for got in range(2):
-                if k == len(tokens):
-                    fail(pos, "'(' is never closed")
-                if tokens[k][0] == ")":
-                    fail(tokens[k][1], f"{head} needs 2 arguments, got {got}")
-                expr(depth + 1)
-            if k == len(tokens):
-                fail(pos, "'(' is never closed")
-            if tokens[k][0] != ")":
-                fail(tokens[k][1], f"{head} takes 2 arguments, got more")
-            k += 1
-
-        def symbol(tok: str, pos: int) -> int:
-            if tok not in _CODE:
-                hint = " (symbols are upper case)" if tok.upper() in _CODE else (
-                    f" (expected one of {' '.join(SYMBOLS)})")
-                fail(pos, f"unknown symbol '{tok}'{hint}")
-            return _CODE[tok]
-
-        expr(1)
-        if k < len(tokens):
-            fail(tokens[k][1], f"trailing text after the program: '{tokens[k][0]}'")
-        return cls(tuple(nodes))
+        return cls(_Parser(text, where, max_depth).program())
 
     @classmethod
     def load(cls, path: str | Path) -> "Program":
@@ -229,6 +169,77 @@ class Program:
             raise InputError(path, e.strerror or str(e)) from None
         except UnicodeDecodeError:
             raise InputError(path, "not UTF-8 text") from None
+
+
+class _Parser:
+    """A strict recursive-descent reader of one program's S-expression."""
+
+    def __init__(self, text: str, where: str, max_depth: int):
+        self.text, self.where, self.max_depth = text, where, max_depth
+        self.line_starts = [0] + [m.end() for m in re.finditer("\n", text)]
+        self.tokens = [(m.group(), m.start()) for m in _LEXEME.finditer(text)
+                       if not (m.group().isspace() or m.group().startswith(";"))]
+        self.k = 0
+        self.nodes: list[int] = []
+
+    def fail(self, pos: int, problem: str):
+        line = bisect_right(self.line_starts, pos)
+        raise InputError(f"{self.where}:{line}:{pos - self.line_starts[line - 1] + 1}", problem)
+
+    def program(self) -> tuple[int, ...]:
+        if not self.tokens:
+            self.fail(len(self.text), "empty program")
+        self.expr(1)
+        if self.k < len(self.tokens):
+            tok, pos = self.tokens[self.k]
+            self.fail(pos, f"trailing text after the program: '{tok}'")
+        return tuple(self.nodes)
+
+    def next(self, opened_at: int) -> tuple[str, int]:
+        if self.k == len(self.tokens):
+            self.fail(opened_at, "'(' is never closed")
+        self.k += 1
+        return self.tokens[self.k - 1]
+
+    def peek(self, opened_at: int) -> tuple[str, int]:
+        tok = self.next(opened_at)
+        self.k -= 1
+        return tok
+
+    def symbol(self, tok: str, pos: int) -> int:
+        if tok not in _CODE:
+            hint = " (symbols are upper case)" if tok.upper() in _CODE else (
+                f" (expected one of {' '.join(SYMBOLS)})")
+            self.fail(pos, f"unknown symbol '{tok}'{hint}")
+        return _CODE[tok]
+
+    def expr(self, depth: int) -> None:
+        tok, pos = self.tokens[self.k]
+        if depth > self.max_depth:
+            self.fail(pos, f"program deeper than the maximum depth {self.max_depth}")
+        self.k += 1
+        if tok == ")":
+            self.fail(pos, "unexpected ')'")
+        if tok != "(":
+            if tok in _CODE and _CODE[tok] < _NF:
+                self.fail(pos, f"function {tok} needs parentheses and 2 arguments: ({tok} a b)")
+            self.nodes.append(self.symbol(tok, pos))
+            return
+        head, hpos = self.next(pos)
+        if head in "()":
+            self.fail(hpos, f"expected a function name after '(', got '{head}'")
+        code = self.symbol(head, hpos)
+        if code >= _NF:
+            self.fail(hpos, f"terminal {head} takes no arguments; write it without parentheses")
+        self.nodes.append(code)
+        for got in range(2):
+            tok, tpos = self.peek(pos)
+            if tok == ")":
+                self.fail(tpos, f"{head} needs 2 arguments, got {got}")
+            self.expr(depth + 1)
+        tok, tpos = self.next(pos)
+        if tok != ")":
+            self.fail(tpos, f"{head} takes 2 arguments, got more")
 
 
 # --- random generation and variation -------------------------------------------------------------
