@@ -3,7 +3,8 @@
 A command is one upper-case letter and optional comma-separated decimal integers, ended by LF
 (``D,5,-5\\n``); the robot accepts CR or LF. The reply is the same letter in lower case, then
 ``,values`` if any, ended by CR LF (``n,12,0,3,1023,80,7,0,0\\r\\n``); a malformed command gets
-``z,<text>``. See /work/shared/reference/khepera.md, "Serial link".
+``z,<text>``. Sources: the K-Team Khepera user manual (its serial protocol chapter) and the
+Khepera drivers of the Player project and of Michel's Khepera Simulator.
 
 Host side: ``encode`` (a bad argument is a programming error: ``ValueError``) and ``decode`` (a bad
 reply is the link's fault: ``ProtocolError`` carrying a ``kind`` the driver counts, ``ErrorReply``
