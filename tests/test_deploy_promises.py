@@ -16,10 +16,9 @@ import numpy as np
 import pytest
 
 from khepera_s2r import deploy as deploy_module
-from khepera_s2r.deploy import Truth
 from khepera_s2r.errors import LinkError
-from khepera_s2r.hardware.fake_link import FakeSettings, make_fake
-from khepera_s2r.hardware.fake_robot import tracker_check
+from khepera_s2r.hardware.tracker import Tracker, tracker_check
+from khepera_s2r.sim.fake_link import FakeSettings, make_fake
 from khepera_s2r.hardware.serial_robot import SerialRobot
 from khepera_s2r.logbook import read_log
 from khepera_s2r.paths import ROOT
@@ -51,7 +50,9 @@ def test_a_link_silent_for_5_s_ends_the_deploy_with_exit_3(tmp_path):
     r = run_cli("deploy", LIGHT_SEEKER, "--port", url(stall_at=1.5, stall_for=60),
                 "--seconds", 30, "--log", log_path)
     assert r.returncode == 3 == LinkError.exit_code, r.stderr
-    assert r.stdout == "" and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    # stdout may carry an overrun warning on a loaded machine, but no closing line
+    assert not any(ln.startswith("deploy ") for ln in r.stdout.splitlines())
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
     assert r.stderr.startswith("khepera-s2r: error: ") and "nothing answered for 5 s" in r.stderr
     log = read_log(log_path)                       # closed and readable, every step kept
     assert not log.truncated and len(log.steps) >= 8
@@ -153,19 +154,18 @@ class DigitLosingCable:
 
 
 def test_deploy_takes_no_pose_from_a_reply_whose_sum_does_not_check():
-    arena = load_arena("paper")
     robot = SerialRobot(url())
     try:
         cable = DigitLosingCable(robot)
         cable.n = 3
-        truth = Truth(cable, arena)       # three bad replies, then a good one
-        assert truth and cable.tracker_replies == 4
-        assert truth.start[:2] == pytest.approx((0.5, 0.5), abs=1e-6)
+        tracker = Tracker(cable.command)
+        truth = tracker.read()            # three bad replies, then a good one
+        assert tracker.present and cable.tracker_replies == 4
+        assert truth.pose[:2] == pytest.approx((0.5, 0.5), abs=1e-6)
         cable.n = 2
-        pose, _, _ = truth.sample()
-        assert pose[:2] == pytest.approx((0.5, 0.5), abs=0.02)   # the third reply, checked
+        assert tracker.read().pose[:2] == pytest.approx((0.5, 0.5), abs=0.02)   # the third, checked
         cable.n = 100
-        assert truth.sample() == (None, False, -1)     # no good reply: no pose at all
+        assert tracker.read() is None     # no good reply: no pose at all
     finally:
         robot.close()
 
