@@ -1,5 +1,6 @@
 """The ``khepera-s2r`` command: thin; each subcommand parses its arguments and calls the package.
-A ``KheperaError`` is printed on one line with its exit code; nothing else is caught."""
+A usage error or a ``KheperaError`` is printed on one line with its exit code (the README's table);
+nothing else is caught: a bug exits 1 with its traceback."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import json
 import os
 import sys
 
-from .errors import KheperaError
+from .errors import InputError, KheperaError
 
 
 def _json(obj) -> None:
@@ -80,7 +81,7 @@ def cmd_train(args) -> None:
 
     out = Path(args.out or f"calibration/trained-{args.arena}-seed{args.seed}.json")
     if out.exists() and not args.force:
-        raise KheperaError(f"{out} exists; pass --force to replace it")
+        raise InputError(out, "exists; pass --force to replace it")
     arena = load_arena(args.arena)
     det, accuracy = train(arena, args.samples, args.seed, args.epochs)
     det.meta["training"]["arena_source"] = str(args.arena)
@@ -137,15 +138,26 @@ def cmd_evolve(args) -> None:
     from pathlib import Path
 
     from .control.perceptron import load_detectors
-    from .evolve.loop import Settings
+    from dataclasses import fields
+
+    from .evolve.loop import Settings, resume_settings
     from .evolve.run import run
     from .sim.arena import load_arena
 
-    settings = Settings(population=args.population, generations=args.generations,
-                        steps=args.steps, seed=args.seed)
-    out = Path(args.resume or args.out or f"runs/evolve-seed{args.seed}")
-    champ = run(settings, load_arena(args.arena), load_detectors(args.perceptrons), out,
-                args.workers, args.scheduler, resume=bool(args.resume), progress=not args.quiet)
+    # Options left out are None: a fresh run takes the defaults, a resumed one the checkpoint's.
+    given = {f.name: getattr(args, f.name) for f in fields(Settings)
+             if getattr(args, f.name, None) is not None}
+    if args.resume:
+        if args.out:
+            raise InputError("--out", "give --resume DIR or --out DIR, not both")
+        out = Path(args.resume)
+        settings, arena, det = resume_settings(out, given, args.arena, args.perceptrons)
+    else:
+        settings = Settings(**given)
+        arena, det = load_arena(args.arena or "paper"), load_detectors(args.perceptrons)
+        out = Path(args.out or f"runs/evolve-seed{settings.seed}")
+    champ = run(settings, arena, det, out, args.workers, args.scheduler,
+                resume=bool(args.resume), progress=not args.quiet)
     print(f"champion (generation {champ['generation']}, fitness {champ['fitness']:.4f}, "
           f"{champ['hits']} hits, {champ['collisions']} collisions):")
     print(f"  {champ['program']}")
@@ -251,11 +263,38 @@ def cmd_review(args) -> None:
 
 # ---- wiring ------------------------------------------------------------------------------------
 
+class Parser(argparse.ArgumentParser):
+    """Usage errors in one line: the command, the problem and where the help is; exit 2.
+    Subcommand parsers are of this class too (``add_subparsers`` uses the parent's class)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+# Bounds of options that mean the same in every command, checked once after parsing (so a new
+# command's --steps or --period is covered without repeating them): counts, then seconds.
+AT_LEAST = {"steps": 1, "generations": 1, "population": 2, "samples": 1, "epochs": 1,
+            "trials": 1, "workers": 1, "robots": 1, "random": 0, "seed": 0, "baud": 1}
+POSITIVE_SECONDS = ("period", "seconds")
+
+
+def check_bounds(parser: argparse.ArgumentParser, args) -> None:
+    for name, lo in AT_LEAST.items():
+        v = getattr(args, name, None)
+        if v is not None and v < lo:
+            parser.error(f"argument --{name}: must be at least {lo}, got {v}")
+    for name in POSITIVE_SECONDS:
+        v = getattr(args, name, None)
+        if v is not None and not 0 < v < float("inf"):
+            parser.error(f"argument --{name}: must be a positive number of seconds, got {v}")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="khepera-s2r", description=(
+    ap = Parser(prog="khepera-s2r", description=(
         "Evolve neurogenetic controllers for the Khepera robot in simulation and run them on the robot."))
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    ap.commands = sub.choices   # name -> its parser, for check_bounds
 
     def add(name, fn, help_):
         sp = sub.add_parser(name, help=help_, description=help_)
@@ -298,15 +337,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true")
 
     sp = add("evolve", cmd_evolve, "evolve a controller (the paper's experiment by default)")
-    sp.add_argument("--population", type=int, default=100)
-    sp.add_argument("--generations", type=int, default=100)
-    sp.add_argument("--steps", type=int, default=2000, help="move steps per life")
-    sp.add_argument("--seed", type=int, default=0)
+    # no defaults here: with --resume, an option left out is taken from the checkpoint
+    sp.add_argument("--population", type=int, help="default 100")
+    sp.add_argument("--generations", type=int, help="default 100; with --resume, a larger N "
+                    "extends the run")
+    sp.add_argument("--steps", type=int, help="move steps per life (default 2000)")
+    sp.add_argument("--seed", type=int, help="default 0")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local worker processes")
-    sp.add_argument("--arena", default="paper")
+    sp.add_argument("--arena", help="default paper")
     sp.add_argument("--perceptrons", help="perceptron file (default calibration/default.json)")
-    sp.add_argument("--out", help="results folder (default runs/evolve-seedS)")
-    sp.add_argument("--resume", metavar="DIR", help="continue the evolution in DIR")
+    sp.add_argument("--out", help="results folder (default runs/evolve-seedS), new or empty")
+    sp.add_argument("--resume", metavar="DIR", help="continue the evolution in DIR with its "
+                    "checkpoint's settings")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -387,7 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    check_bounds(ap.commands[args.command], args)
     try:
         args.fn(args)
     except KheperaError as e:

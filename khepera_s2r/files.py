@@ -7,8 +7,9 @@ import json
 import math
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -38,14 +39,43 @@ def load_json(path: str | Path) -> Any:
         raise InputError(path, f"not valid JSON ({e})") from None
 
 
-def write_atomic(path: str | Path, text: str) -> None:
-    """Write via a temporary file and rename, so a failed run never leaves a half-written file
-    in place of a good one."""
+TEMPORARY = ".*.tmp*"   # glob of the temporaries ``replacing`` makes
+
+
+@contextmanager
+def replacing(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write; when the block ends without an exception the
+    file is synced to disk and renamed over ``path``, else removed. A kill at any moment leaves
+    the old file or the new one in place, never a torn one (at worst a stale temporary)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    try:  # the rename itself survives a power cut once the folder is synced
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:  # pragma: no cover - a file system that cannot sync folders
+        pass
+
+
+def write_atomic(path: str | Path, text: str) -> None:
+    """Write via a temporary file and rename, so a failed or killed run never leaves a
+    half-written file in place of a good one."""
+    with replacing(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 class Fields:

@@ -41,6 +41,7 @@ from mcap.writer import CompressionType, Writer
 from . import __version__
 from .errors import InputError
 from .robot import profile
+from .schema import Mismatch, compile_schema
 
 try:  # the reader treats a chunk that fails to decompress as torn
     from zstandard import ZstdError
@@ -130,6 +131,16 @@ SCHEMAS: dict[str, dict] = {
                          level={"type": "integer", "enum": sorted(LEVEL_NAMES)},
                          message=_STR, name=_STR, file=_STR, line=_INT),
 }
+# What a scene's "arena" metadata carries (``Arena.describe()``, any part may be left out): the
+# parts review draws.
+_BOX = _obj(x_m=_NUM, y_m=_NUM, width_m=_NUM, depth_m=_NUM) | {
+    "properties": {k: _NUM for k in ("x_m", "y_m", "width_m", "depth_m", "angle_deg")}}
+_LAMP = _obj(x_m=_NUM, y_m=_NUM) | {"properties": {"x_m": _NUM, "y_m": _NUM, "on": _BOOL,
+                                                   "radius_m": _NUM}}
+ARENA_SCHEMA = _obj("khepera_s2r.Arena", name=_STR, size_m=_arr(_NUM, 2), walls=_arr(_BOX),
+                    boxes=_arr(_BOX), cylinders=_arr(_obj(x_m=_NUM, y_m=_NUM, radius_m=_NUM)),
+                    lamps=_arr(_LAMP)) | {"required": []}
+_ARENA_CHECK = compile_schema(ARENA_SCHEMA)
 TOPICS = {STEP: "khepera_s2r.Step", TF: "foxglove.FrameTransform", ARENA: "foxglove.SceneUpdate",
           EVENTS: "foxglove.Log", GENERATION: "khepera_s2r.Generation", FRAME: "khepera_s2r.Frame"}
 
@@ -429,14 +440,31 @@ class _Recovery:
             self._file.close()
 
 
+_CHECKS = {topic: compile_schema(SCHEMAS[name]) for topic, name in TOPICS.items()}
+
+
 def _decode_event(t_ns: int, msg: dict) -> dict:
     return {"t_ns": t_ns, "level": LEVEL_NAMES.get(msg.get("level"), "UNKNOWN"),
             "text": msg.get("message", ""), "source": msg.get("name", "")}
 
 
+def _scene(text: str, path, which: str) -> dict:
+    """The arena description a scene carries (``Arena.describe()``), checked where it is drawn."""
+    try:
+        arena = json.loads(text)
+        _ARENA_CHECK(arena)
+    except Mismatch as e:
+        raise InputError(path, e.problem, f"{which}, arena {e.path}") from None
+    except ValueError:
+        raise InputError(path, "its arena description is not valid JSON", which) from None
+    return arena
+
+
 def read_log(path: str | Path) -> Log:
     """Everything in a log, including every complete message of a log whose writer died.
-    /tf messages are counted but not decoded (the steps carry the same poses)."""
+    /tf messages are counted but not decoded (the steps carry the same poses). Every decoded
+    message is checked against its topic's schema in ``SCHEMAS`` (the writer's): a message that
+    is not is an ``InputError`` naming the topic, the message and the field."""
     rec = _Recovery(path)
     topics: dict[int, str] = {}
     counts: dict[str, int] = {}
@@ -451,22 +479,25 @@ def read_log(path: str | Path) -> Log:
             counts[topic] = counts.get(topic, 0) + 1
             start = r.log_time if start is None else min(start, r.log_time)
             end = r.log_time if end is None else max(end, r.log_time)
-            if topic == TF:
+            if topic == TF or topic not in _CHECKS:
                 continue
+            which = f"{topic} message {counts[topic]}"
             try:
                 msg = json.loads(r.data)
+                _CHECKS[topic](msg)
+            except Mismatch as e:
+                raise InputError(path, e.problem, f"{which}, {e.path}" if e.path else which) from None
             except ValueError:
-                rec.problem = f"undecodable message on {topic}"
-                continue
+                raise InputError(path, "not valid JSON", which) from None
             if topic in lists:
                 lists[topic].append(msg)
             elif topic == EVENTS:
                 log.events.append(_decode_event(r.log_time, msg))
             elif topic == ARENA:
-                for ent in msg.get("entities", []):
-                    for kv in ent.get("metadata", []):
-                        if kv.get("key") == "arena":
-                            log.scenes.append((r.log_time, json.loads(kv["value"])))
+                for ent in msg["entities"]:
+                    for kv in ent["metadata"]:
+                        if kv["key"] == "arena":
+                            log.scenes.append((r.log_time, _scene(kv["value"], path, which)))
         elif isinstance(r, Channel):
             topics[r.id] = r.topic
         elif isinstance(r, Metadata) and r.name == METADATA_NAME:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import KheperaError
+from .errors import SetupError
 
 ROOT = Path(os.environ.get("KHEPERA_S2R_HOME", Path(__file__).resolve().parent.parent))
 HARDWARE = ROOT / "hardware"
@@ -19,7 +19,7 @@ ARENAS = Path(__file__).resolve().parent / "sim" / "arenas"
 def data_file(folder: Path, name: str) -> Path:
     path = folder / name
     if not path.is_file():
-        raise KheperaError(
+        raise SetupError(
             f"{path}: not found; install from a clone with 'pip install -e .' "
             "or set KHEPERA_S2R_HOME to the clone"
         )

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, KheperaError
+from .errors import InputError, SetupError
 from .logbook import ACTIONS, LEVELS, Log, read_log, repair
 from .robot import profile
 
@@ -449,14 +449,14 @@ def render_video(logs: list[Log], names: list[str], path: str | Path) -> dict:
     tiles = [_Tile(cv2, log, name) for log, name in zip(logs, names)
              if log.steps and np.isfinite(poses(log)[0][:, 0]).any()]
     if not tiles:
-        raise KheperaError("nothing to render: no log has control steps with a pose")
+        raise InputError(", ".join(map(str, names)), "nothing to render: no log has control steps with a pose")
     fps = 1.0 / (control_period_s(tiles[0].log) or 0.1)
     n = max(len(t.log.steps) for t in tiles)
     size = (TILE_PX * len(tiles), TILE_PX)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
     if not writer.isOpened():
-        raise KheperaError(f"{path}: OpenCV cannot write an mp4v video here")
+        raise SetupError(f"{path}: OpenCV cannot write an mp4v video here")
     try:
         for i in range(n):
             writer.write(np.hstack([tile.frame(i) for tile in tiles]))

@@ -9,7 +9,7 @@ import multiprocessing as mp
 
 import numpy as np
 
-from ..errors import KheperaError
+from ..errors import LinkError, SetupError
 from .fitness import Results, evaluate
 
 
@@ -42,10 +42,10 @@ def dask_executor(address: str):
     try:
         from distributed import Client
     except ImportError:
-        raise KheperaError("--scheduler needs Dask: pip install -e '.[dask]'") from None
+        raise SetupError("--scheduler needs Dask: pip install -e '.[dask]'") from None
     try:
         client = Client(address, timeout=10)
     except (OSError, TimeoutError) as e:
-        raise KheperaError(f"cannot reach the Dask scheduler at {address}: {e}") from None
+        raise LinkError(f"cannot reach the Dask scheduler at {address}: {e}") from None
     threads = sum(client.nthreads().values()) or 1
     return client, client.get_executor(), threads

@@ -9,17 +9,18 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from ..control.perceptron import Detectors
+from ..control.perceptron import Detectors, load_detectors
 from ..control.program import MAX_DEPTH, Program, crossover, mutate, ramped_half_and_half
-from ..errors import InputError, KheperaError
+from ..errors import InputError
 from ..files import load_json, write_atomic
+from ..schema import Mismatch, compile_schema
 from ..seeding import child, rng
-from ..sim.arena import Arena
+from ..sim.arena import Arena, arena_from_description, load_arena
 from .executors import evaluate_population
 from .fitness import Life, Results, evaluate
 
@@ -45,12 +46,13 @@ class Settings:
     init_max_depth: int = 6
 
     def __post_init__(self):
-        if self.population < 2 or self.generations < 1 or self.steps < 1:
-            raise KheperaError("population must be at least 2, generations and steps at least 1")
+        for name, lo in (("population", 2), ("generations", 1), ("steps", 1), ("seed", 0)):
+            if getattr(self, name) < lo:
+                raise InputError("settings", f"must be at least {lo}", name)
         if abs(self.reproduction + self.crossover + self.mutation - 1.0) > 1e-9:
-            raise KheperaError("reproduction + crossover + mutation must add up to 1")
+            raise InputError("settings", "reproduction + crossover + mutation must add up to 1")
         if not 0 < self.keep <= 1:
-            raise KheperaError("keep must be in (0, 1]")
+            raise InputError("settings", "must be in (0, 1]", "keep")
 
 
 def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1) -> np.ndarray:
@@ -66,7 +68,8 @@ def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.
         if len(lamps) and np.hypot(lamps[:, 0] - x, lamps[:, 1] - y).min() < 0.2:
             continue
         return np.array([x, y, g.uniform(-180, 180)])
-    raise KheperaError(f"arena {arena.name}: no free start pose found")
+    raise InputError(f"arena {arena.name}", "no free start pose found (10 cm from every solid, "
+                                            "20 cm from every lamp)")
 
 
 def generation_trials(settings: Settings, arena: Arena, g: int):
@@ -146,22 +149,24 @@ class Evolution:
         self.generation = 0
 
     def resume(self) -> None:
+        """Population, history and generation from the checkpoint, which must have been written
+        with these settings (``generations`` aside: a run may be extended or cut short)."""
         path = self.out / CHECKPOINT
-        data = load_json(path)
-        try:
-            saved = Settings(**data["settings"])
-            if saved != self.settings:
-                diff = [f.name for f in fields(Settings)
-                        if getattr(saved, f.name) != getattr(self.settings, f.name)]
-                raise InputError(path, f"was written with other settings ({', '.join(diff)}); "
-                                 "resume with the same options")
-            if data["arena"] != self.arena.describe() or data["detectors"] != self.detectors.to_json():
-                raise InputError(path, "was written for another arena or other perceptrons")
-            self.population = [Program.parse(t, f"{path}[population]") for t in data["population"]]
-            self.history = [Generation(**row) for row in data["history"]]
-            self.generation = int(data["next_generation"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise InputError(path, f"not a usable checkpoint ({e})") from None
+        data = read_checkpoint(self.out)
+        saved = replace(_saved_settings(data, path), generations=self.settings.generations)
+        if saved != self.settings:
+            diff = [f.name for f in fields(Settings)
+                    if getattr(saved, f.name) != getattr(self.settings, f.name)]
+            raise InputError(path, f"was written with other settings ({', '.join(diff)})")
+        if data["arena"] != self.arena.describe() or data["detectors"] != self.detectors.to_json():
+            raise InputError(path, "was written for another arena or other perceptrons")
+        self.population = [Program.parse(t, f"{path}: population[{i}]")
+                           for i, t in enumerate(data["population"])]
+        self.history = [Generation(**row) for row in data["history"]]
+        self.generation = data["next_generation"]
+        if self.generation > self.settings.generations:
+            raise InputError(f"--generations {self.settings.generations}",
+                             f"the run in {self.out} has already done {self.generation}")
 
     def done(self) -> bool:
         return self.generation >= self.settings.generations
@@ -177,7 +182,8 @@ class Evolution:
         row = Generation.of(g, res, self.population, time.perf_counter() - t0)
         self.history.append(row)
         self.last = (self.population, res)
-        self.population = next_generation(ranked, s, g) if g + 1 < s.generations else ranked
+        # bred even after the last generation, so a finished run can be extended exactly
+        self.population = next_generation(ranked, s, g)
         self.generation = g + 1
         self.checkpoint()
         return row
@@ -205,6 +211,91 @@ class Evolution:
     def replay(self, g: int) -> Results:
         prog, pose, seed = self.trial(g)
         return evaluate([prog], self.detectors, self.life, pose, [seed], record=(0,))
+
+
+
+_TYPE = {"int": {"type": "integer"}, "float": {"type": "number"}, "str": {"type": "string"},
+         "bool": {"type": "boolean"}}
+
+
+def _record(cls, **extra) -> dict:
+    """The JSON Schema of a dataclass of plain fields, as written by ``asdict``."""
+    props = {f.name: _TYPE.get(str(f.type), {}) for f in fields(cls)} | extra
+    return {"type": "object", "properties": props, "required": list(props)}
+
+
+CHECKPOINT_SCHEMA = {"type": "object", "required": ["settings", "arena", "detectors",
+                                                    "next_generation", "population", "history"],
+                     "properties": {
+                         "format": {"type": "string", "enum": ["khepera-s2r.checkpoint"]},
+                         "settings": {"type": "object"}, "arena": {"type": "object"},
+                         "detectors": {"type": "object"}, "next_generation": {"type": "integer"},
+                         "population": {"type": "array", "items": {"type": "string"}},
+                         "history": {"type": "array", "items": _record(Generation)}}}
+# settings left out (by an older version) take their defaults
+_CHECK = compile_schema(CHECKPOINT_SCHEMA)
+_SETTINGS_CHECK = compile_schema(_record(Settings) | {"required": []})
+
+
+def read_checkpoint(out: Path) -> dict:
+    """The checkpoint in ``out``, checked against CHECKPOINT_SCHEMA and for consistency."""
+    path = Path(out) / CHECKPOINT
+    if Path(out).is_dir() and not path.exists():
+        raise InputError(path, "missing: nothing to resume (a run stopped before its first "
+                               "checkpoint starts again with --out)")
+    data = load_json(path)
+    try:
+        _CHECK(data)
+    except Mismatch as e:
+        raise InputError(path, e.problem, e.path or None) from None
+    if data["next_generation"] != len(data["history"]):
+        raise InputError(path, f"{len(data['history'])} generations in the history",
+                         "next_generation")
+    return data
+
+
+def _saved_settings(data: dict, path: Path) -> Settings:
+    raw = data["settings"]
+    try:
+        _SETTINGS_CHECK(raw)
+        unknown = sorted(set(raw) - {f.name for f in fields(Settings)})
+        if unknown:
+            raise InputError(path, "unknown setting", f"settings.{unknown[0]}")
+        settings = Settings(**raw)
+    except Mismatch as e:
+        raise InputError(path, e.problem, f"settings.{e.path}") from None
+    except InputError as e:
+        raise InputError(path, e.problem, f"settings.{e.field}" if e.field else "settings") from None
+    if len(data["population"]) != settings.population:
+        raise InputError(path, f"{len(data['population'])} programs, not settings.population",
+                         "population")
+    return settings
+
+
+def resume_settings(out: Path, given: dict, arena: str | None = None,
+                    perceptrons: str | None = None) -> tuple[Settings, Arena, Detectors]:
+    """What ``evolve --resume OUT`` runs with: the checkpoint's settings, arena and perceptrons.
+    An option given beside --resume (``given``: settings by name) must agree with them, except
+    ``generations``, which may extend a run (or end it sooner, but not before where it is)."""
+    path = Path(out) / CHECKPOINT
+    data = read_checkpoint(out)
+    saved = _saved_settings(data, path)
+    wrong = [f"--{k.replace('_', '-')} {v} (the run has {getattr(saved, k)})"
+             for k, v in given.items() if k != "generations" and getattr(saved, k) != v]
+    if arena is not None and load_arena(arena).describe() != data["arena"]:
+        wrong.append(f"--arena {arena} (the run has arena {data['arena'].get('name')!r})")
+    if perceptrons is not None and load_detectors(perceptrons).to_json() != data["detectors"]:
+        wrong.append(f"--perceptrons {perceptrons} (the run has other perceptrons)")
+    if wrong:
+        raise InputError(f"--resume {out}", f"{'; '.join(wrong)} contradicts its checkpoint; "
+                                            "leave it out to resume")
+    generations = given.get("generations", saved.generations)
+    if generations < data["next_generation"]:
+        raise InputError(f"--generations {generations}",
+                         f"the run in {out} has already done {data['next_generation']}")
+    return (replace(saved, generations=generations),
+            arena_from_description(data["arena"], f"{path}: arena"),
+            Detectors.from_json(data["detectors"], f"{path}: detectors"))
 
 
 def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: int,

@@ -1,6 +1,11 @@
 """``khepera-s2r evolve``: run or resume an evolution with a progress bar and leave its results
 in a folder: champion.json, history.csv, fitness.png, hits_collisions.png, trajectory.png,
-evolution.mcap and checkpoint.json."""
+evolution.mcap and checkpoint.json.
+
+Killed at any moment (``kill -9`` included), a run resumes and ends where it would have ended:
+every file is written to a hidden temporary beside it, synced and renamed over it, so each holds
+its old content or its new one; the checkpoint is written before a generation's other files and
+at the start; everything else is rebuilt from it on resume; stale temporaries are removed."""
 
 from __future__ import annotations
 
@@ -13,8 +18,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..control.perceptron import Detectors
-from ..errors import KheperaError
-from ..files import write_atomic
+from ..errors import InputError
+from ..files import TEMPORARY, replacing, write_atomic
 from ..logbook import LogWriter
 from ..sim.arena import Arena
 from .executors import dask_executor, local_pool
@@ -31,11 +36,18 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
     evo = Evolution(settings, arena, detectors, out)
     if resume:
         evo.resume()
+        for stale in out.glob(TEMPORARY):   # left by a run killed while writing
+            stale.unlink(missing_ok=True)
     else:
         if (out / CHECKPOINT).exists():
-            raise KheperaError(f"{out} already holds an evolution; use --resume {out} or another --out")
+            raise InputError(out, f"already holds an evolution; resume it with --resume {out} "
+                                  "or choose another --out")
+        if out.exists() and any(not p.match(TEMPORARY) for p in out.iterdir()):
+            raise InputError(out, "exists and is not empty; choose a new or empty --out folder")
         out.mkdir(parents=True, exist_ok=True)
         evo.start()
+    evo.checkpoint()      # from here on the folder can be resumed (with these generations)
+    _write_history(evo, out)
     client = None
     if scheduler:
         client, evo.executor, evo.workers = dask_executor(scheduler)
@@ -113,7 +125,8 @@ def _plots(evo: Evolution, out: Path) -> None:
         ax.set(xlabel="generation", ylabel=ylabel, title=title)
         ax.legend()
         fig.tight_layout()
-        fig.savefig(out / name, dpi=100)
+        with replacing(out / name) as tmp:
+            fig.savefig(tmp, dpi=100)
         plt.close(fig)
 
     curves("fitness.png", "Fitness per generation", "fitness (lower is better)",
@@ -136,7 +149,8 @@ def _plots(evo: Evolution, out: Path) -> None:
                      fontsize=9)
     fig.suptitle("Best of the first, a middle and the last generation")
     fig.tight_layout()
-    fig.savefig(out / "trajectory.png", dpi=100)
+    with replacing(out / "trajectory.png") as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
 
 
@@ -148,7 +162,7 @@ def _log(evo: Evolution, out: Path) -> None:
     prog, pose, seed = evo.trial(len(evo.history) - 1)
     meta = {"program": str(prog), "settings": asdict(evo.settings), "arena": evo.arena.name,
             "perceptrons": evo.detectors.meta.get("training", {}), "seed": evo.settings.seed}
-    with LogWriter(path, "evolve", meta, overwrite=True) as log:
+    with replacing(path) as tmp, LogWriter(tmp, "evolve", meta, overwrite=True) as log:
         t = 0
         for row in evo.history:
             t += int(row.seconds * 1e9) + 1

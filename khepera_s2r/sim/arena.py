@@ -232,6 +232,29 @@ def load_arena(name_or_path: str | Path) -> Arena:
     return parse_arena(load_toml(path), path)
 
 
+def arena_from_description(d: dict, where: str) -> Arena:
+    """The inverse of ``Arena.describe()`` (a checkpoint stores the arena so), through the
+    checks of an arena file."""
+    f = Fields(d, where)
+    walls = f.tables("walls")
+    data = {"name": f.string("name"), "description": f.string("description", ""),
+            "size_m": d.get("size_m"), "box": d.get("boxes", []),
+            "cylinder": d.get("cylinders", []),
+            "lamp": [{k: lp.get(k) for k in ("x_m", "y_m", "intensity", "on", "radius_m")}
+                     for lp in (t.data for t in f.tables("lamps"))],
+            "room": {"ambient": d.get("ambient", 0.0),
+                     "light": [{k: v for k, v in li.items() if k in (
+                         ("kind", "x_m", "y_m", "z_m", "intensity") if li.get("kind") == "point"
+                         else ("kind", "heading_deg", "elevation_deg", "intensity"))}
+                         for li in (t.data for t in f.tables("lights"))]}}
+    if walls:
+        data["wall_thickness_m"] = walls[0].number("depth_m")
+    arena = replace(parse_arena(data, where), source=str(where))
+    if arena.describe() != d:
+        raise InputError(where, "not the description of an arena (it does not read back the same)")
+    return arena
+
+
 def parse_arena(data: dict, where: str | Path) -> Arena:
     f = Fields(data, where)
     f.reject_unknown({"name", "description", "size_m", "wall_thickness_m", "box", "cylinder",

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import KheperaError
+from ..errors import InputError, KheperaError
 from ..robot import Frame, Profile, profile as default_profile, urdf_path
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
@@ -294,9 +294,7 @@ class SimRobot:
 
     def __init__(self, arena: Arena, pose=(0.5, 0.5, 0.0), seed: int | np.random.SeedSequence = 0,
                  mode: str = "kinematic", noise: bool = True, physics_hz: float = 100.0):
-        if not (0 <= pose[0] <= arena.width_m and 0 <= pose[1] <= arena.height_m):
-            raise KheperaError(f"pose ({pose[0]}, {pose[1]}) is outside arena {arena.name} "
-                               f"(0..{arena.width_m} m, 0..{arena.height_m} m)")
+        check_start_pose(arena, pose)
         self.world = World(arena, 1, mode, noise, physics_hz)
         self.world.reset(np.array([pose], dtype=float), [as_seed(seed)])
         self.arena = arena
@@ -351,7 +349,27 @@ def parse_pose(text: str) -> tuple[float, float, float]:
     try:
         x, y, h = (float(v) for v in text.split(","))
     except ValueError:
-        raise KheperaError(f"pose {text!r}: expected X,Y,DEG (metres, metres, degrees)") from None
+        raise InputError(f"pose {text!r}", "expected X,Y,DEG (metres, metres, degrees)") from None
     if not all(map(math.isfinite, (x, y, h))):
-        raise KheperaError(f"pose {text!r}: values must be finite")
+        raise InputError(f"pose {text!r}", "values must be finite")
     return x, y, h
+
+
+def check_start_pose(arena: Arena, pose, radius_m: float | None = None) -> None:
+    """A robot starts inside the arena and clear of every solid (its body may touch one)."""
+    x, y = float(pose[0]), float(pose[1])
+    where = f"pose ({x:g}, {y:g})"
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(float(pose[2]))):
+        raise InputError(where, "values must be finite")
+    if not (0 <= x <= arena.width_m and 0 <= y <= arena.height_m):
+        raise InputError(where, f"outside arena {arena.name} (0..{arena.width_m} m, "
+                                f"0..{arena.height_m} m)")
+    r = default_profile().radius_m if radius_m is None else radius_m
+    d = arena.geometry().signed_distance(np.array([x]), np.array([y]))[0][0]
+    k = int(np.argmin(d))
+    if d[k] < r - CONTACT_EPS_M:
+        names = (["wall"] * 4 + [f"box[{i}]" for i in range(len(arena.boxes))]
+                 + [f"cylinder[{i}]" for i in range(len(arena.cylinders))]
+                 + [f"lamp[{i}]'s post" for i, lp in enumerate(arena.lamps) if lp.radius_m > 0])
+        raise InputError(where, f"the robot's body ({r * 100:g} cm radius) overlaps {names[k]} "
+                                f"of arena {arena.name}")
