@@ -3,8 +3,13 @@ determinism over workers and Dask, resume, outputs."""
 
 import csv
 import json
+import re
+import shutil
+import signal
 import subprocess
 import sys
+import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,6 +17,7 @@ import pytest
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program, ramped_half_and_half
 from khepera_s2r.control.runner import Runner
+from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.executors import evaluate_population, local_pool
 from khepera_s2r.evolve.fitness import Life, evaluate, fitness
 from khepera_s2r.evolve.loop import Evolution, Settings, next_generation, start_pose
@@ -120,16 +126,162 @@ def test_resume_ends_where_an_uninterrupted_run_ends(tmp_path):
     assert _history(tmp_path / "full") == _history(tmp_path / "cut")
 
 
-def test_resume_with_other_settings_is_refused(tmp_path):
-    run(SMALL, ARENA, DET, tmp_path / "r", progress=False)
-    other = Settings(population=12, generations=3, steps=120, seed=8)
-    proc = subprocess.run([sys.executable, "-m", "khepera_s2r.cli", "evolve", "--population", "12",
-                           "--generations", "4", "--steps", "120", "--seed", "7", "--quiet",
-                           "--resume", str(tmp_path / "r")], capture_output=True, text=True)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert "generations" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    with pytest.raises(Exception):
-        Evolution(other, ARENA, DET, tmp_path / "r").resume()
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "khepera_s2r.cli", *map(str, args)],
+                          capture_output=True, text=True, **kw)
+
+
+def _one_line_error(proc, *words):
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    for w in words:
+        assert w in proc.stderr, proc.stderr
+
+
+TINY = Settings(population=6, generations=3, steps=60, seed=4)
+TINY_ARGS = ["--population", 6, "--steps", 60, "--seed", 4, "--workers", 1, "--quiet"]
+
+
+def test_resume_takes_its_settings_from_the_checkpoint_and_extends(tmp_path):
+    d = tmp_path / "quick"
+    assert _cli("evolve", *TINY_ARGS, "--generations", 2, "--out", d).returncode == 0
+    # options that agree with the checkpoint are no contradiction
+    longer = _cli("evolve", "--resume", d, "--quiet", "--generations", 3, "--seed", 4,
+                  "--arena", "paper")
+    assert longer.returncode == 0, longer.stderr
+    ref = run(TINY, ARENA, DET, tmp_path / "ref", progress=False)
+    assert _outputs(d) == _outputs(tmp_path / "ref")   # the outputs are those of the longer run
+    assert json.loads((d / "champion.json").read_text())["program"] == ref["program"]
+
+
+@pytest.fixture(scope="module")
+def two_generations(tmp_path_factory):
+    d = tmp_path_factory.mktemp("evolve") / "two"
+    run(replace(TINY, generations=2), ARENA, DET, d, progress=False)
+    return d
+
+
+def test_resume_refuses_contradicting_options_in_one_line(tmp_path, two_generations):
+    d = tmp_path / "r"
+    shutil.copytree(two_generations, d)
+    _one_line_error(_cli("evolve", "--resume", d, "--seed", 5, "--steps", 60), "--seed 5", "has 4")
+    _one_line_error(_cli("evolve", "--resume", d, "--arena", "office"), "--arena office")
+    _one_line_error(_cli("evolve", "--resume", d, "--generations", 1), "--generations 1",
+                    "already done 2")
+    _one_line_error(_cli("evolve", "--resume", d, "--out", tmp_path / "x"), "--out")
+    _one_line_error(_cli("evolve", "--resume", tmp_path / "none"), "No such file")
+    _one_line_error(_cli("evolve", *TINY_ARGS, "--out", d), "--resume")   # never overwritten
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "notes.txt").write_text("mine")
+    _one_line_error(_cli("evolve", *TINY_ARGS, "--out", tmp_path / "full"), "not empty")
+    with pytest.raises(InputError, match="seed"):
+        Evolution(replace(TINY, seed=8), ARENA, DET, d).resume()
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda text: text[: len(text) // 2], ["not valid JSON"]),
+    (lambda text: text.replace('"population": 6', '"population": "6"'),
+     ["settings.population", "integer"]),
+    (lambda text: text.replace('"population": 6', '"population": 1'), ["settings.population"]),
+    (lambda text: text.replace('"best_hits": ', '"best_hitz": ', 1), ["history[0].best_hits"]),
+    (lambda text: text.replace('"next_generation": 2', '"next_generation": 5'), ["next_generation"]),
+    (lambda text: text.replace('"settings": {', '"settings": {"colour": 1, ', 1), ["settings.colour"]),
+    (lambda text: re.sub(r'("population": \[\s*")', r"\1(XX) ", text, count=1), ["XX"]),
+])
+def test_a_torn_or_edited_checkpoint_is_one_line(tmp_path, two_generations, edit, words):
+    d = tmp_path / "r"
+    shutil.copytree(two_generations, d)
+    path = d / "checkpoint.json"
+    text = json.dumps(json.loads(path.read_text()), indent=1).replace('":', '": ')
+    text = text.replace('":  ', '": ')
+    edited = edit(text)
+    assert edited != text
+    path.write_text(edited)
+    _one_line_error(_cli("evolve", "--resume", d, "--quiet"), "checkpoint.json", *words)
+
+
+def _outputs(d):
+    """Everything a run leaves in its folder, without wall-clock fields (a generation's seconds,
+    and the log times of evolution.mcap derived from them)."""
+    from khepera_s2r.logbook import read_log
+
+    def untimed(rows):
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+    ckpt = json.loads((d / "checkpoint.json").read_text())
+    ckpt["history"] = untimed(ckpt["history"])
+    with open(d / "history.csv") as f:
+        history = untimed(csv.DictReader(f))
+    log = read_log(d / "evolution.mcap")
+    steps = [{k: v for k, v in s.items() if k != "t_ns"} for s in log.steps]
+    pictures = {p: (d / p).read_bytes() for p in ("fitness.png", "hits_collisions.png",
+                                                  "trajectory.png")}
+    return {"files": sorted(p.name for p in d.iterdir()), "checkpoint": ckpt, "history": history,
+            "champion": (d / "champion.json").read_bytes(), "pictures": pictures,
+            "log": (log.truncated, untimed(log.generations), steps, log.message_counts)}
+
+
+# A CLI process that SIGKILLs itself at the nth rename onto a given file: "torn" first cuts the
+# temporary in half (a kill in mid-write), "whole" kills with the temporary complete (before the
+# rename). The file system sees exactly what a kill -9 at that moment leaves.
+KILLER = """
+import os, signal, sys
+from pathlib import Path
+target, nth, how = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+real, seen = os.replace, [0]
+def replace(src, dst):
+    if Path(dst).name == target:
+        seen[0] += 1
+        if seen[0] == nth:
+            if how == "torn":
+                os.truncate(src, os.path.getsize(src) // 2)
+            os.kill(os.getpid(), signal.SIGKILL)
+    return real(src, dst)
+os.replace = replace
+from khepera_s2r.cli import main
+sys.exit(main(sys.argv[4:]))
+"""
+
+
+def test_kill_9_at_any_write_resumes_to_the_same_end(tmp_path):
+    ref = tmp_path / "ref"
+    run(TINY, ARENA, DET, ref, progress=False)
+    d = tmp_path / "killed"
+    first = ["evolve", *TINY_ARGS, "--generations", 3, "--out", d]
+    again = ["evolve", "--resume", d, "--quiet", "--workers", 1]
+    # one run killed again and again, each time at another moment, each time resumed
+    for argv, target, nth, how in [
+            (first, "checkpoint.json", 2, "torn"),     # writing generation 0's checkpoint
+            (again, "checkpoint.json", 2, "whole"),    # generation 1's, before the rename
+            (again, "history.csv", 2, "whole"),        # checkpoint ahead of history.csv
+            (again, "champion.json", 1, "torn"),       # the evolution is done: the outputs
+            (again, "trajectory.png", 1, "whole"),
+            (again, "evolution.mcap", 1, "torn")]:
+        proc = subprocess.run([sys.executable, "-c", KILLER, target, str(nth), how, *map(str, argv)],
+                              capture_output=True, text=True)
+        assert proc.returncode == -signal.SIGKILL, proc.stderr
+        assert list(d.glob(".*.tmp*")), "the kill should leave its temporary behind"
+    last = _cli(*again)
+    assert last.returncode == 0, last.stderr
+    assert _outputs(d) == _outputs(ref)
+
+
+def test_kill_9_from_outside_at_several_moments(tmp_path):
+    ref = tmp_path / "ref"
+    run(TINY, ARENA, DET, ref, progress=False)
+    d = tmp_path / "killed"
+    argv = ["evolve", *TINY_ARGS, "--generations", 3, "--out", d]
+    for delay in (0.0, 0.15, 0.3, 0.6):
+        proc = subprocess.Popen([sys.executable, "-m", "khepera_s2r.cli", *map(str, argv)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while not (d / "checkpoint.json").exists() and proc.poll() is None:
+            time.sleep(0.005)
+        time.sleep(delay)
+        proc.kill()
+        proc.wait()
+        argv = ["evolve", "--resume", d, "--quiet", "--workers", 1]
+    last = _cli(*argv)
+    assert last.returncode == 0, last.stderr
+    assert _outputs(d) == _outputs(ref)
 
 
 def test_evolve_cli_runs_and_simulate_replays_the_champion(tmp_path):
