@@ -74,24 +74,19 @@ def read_recording(path: str | Path) -> Recording:
     pr = profile()
     arrays = {"proximity": [], "light": []}
     labels = []
-    for i, frame in enumerate(log.frames):
+    for i, frame in enumerate(log.frames):   # shapes and types were checked by read_log
+        which = f"/khepera/frame message {i + 1}"
         for key, hi in (("proximity", pr.prox_max), ("light", pr.light_max)):
-            v = frame.get(key)
-            if not isinstance(v, list) or len(v) != 8:
-                got = f"{len(v)} values" if isinstance(v, list) else repr(v)
-                raise InputError(path, f"{key} has {got}, expected 8 (one per sensor)",
-                                 f"frame {i}")
-            if not all(isinstance(x, int) and not isinstance(x, bool) and 0 <= x <= hi for x in v):
-                raise InputError(path, f"{key} values {v} are not all integers in 0..{hi}",
-                                 f"frame {i}")
+            v = frame[key]
+            if not all(0 <= x <= hi for x in v):
+                raise InputError(path, f"values {v} are not all in 0..{hi}", f"{which}, {key}")
             arrays[key].append(v)
-        label = frame.get("label")
-        if not isinstance(label, str) or not label:
-            raise InputError(path, f"no label (expected one of {', '.join(LABELS)})",
-                             f"frame {i}")
+        label = frame["label"]
+        if not label:
+            raise InputError(path, f"no label (expected one of {', '.join(LABELS)})", which)
         if label not in LABELS:
             raise InputError(path, f"unknown label {label!r} (expected one of {', '.join(LABELS)})",
-                             f"frame {i}")
+                             which)
         labels.append(LABELS.index(label))
     meta = {k: v for k, v in log.metadata.items() if not k.endswith("_version")}
     return Recording(str(path), np.array(arrays["proximity"], np.int64),

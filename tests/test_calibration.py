@@ -21,7 +21,7 @@ from khepera_s2r.control.perceptron import (Detectors, default_path, load_detect
 from khepera_s2r.control.program import CONDITIONS, Program
 from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.loop import assess
-from khepera_s2r.logbook import LogWriter
+from khepera_s2r.logbook import FRAME, LogWriter
 from khepera_s2r.paths import ROOT
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import load_arena
@@ -221,7 +221,10 @@ def test_cli_prints_the_table_and_writes_a_calibration_file(rec, tmp_path, capsy
 def _log(path, frames, kind="record"):
     with LogWriter(path, kind, {}) as log:
         for i, f in enumerate(frames):
-            log.write_frame(i * PERIOD_NS, f)
+            if isinstance(f, dict) and {"proximity", "light", "label"} <= set(f):
+                log.write_frame(i * PERIOD_NS, f)
+            else:   # what our writer refuses, as another program might write it
+                log._add(FRAME, i * PERIOD_NS, f)
     return str(path)
 
 
@@ -232,9 +235,19 @@ def _frame(**change):
 BAD = {
     "too few frames": ([_frame()] * (MIN_FRAMES - 1), "record", "49 frames"),
     "not a record log": ([_frame()] * MIN_FRAMES, "simulate", "not a record log"),
-    "seven sensors": ([_frame()] * 60 + [_frame(light=[500] * 7)], "record", "7 values, expected 8"),
+    "seven sensors": ([_frame()] * 60 + [_frame(light=[500] * 7)], "record",
+                      "/khepera/frame message 61, light: expected 8 items, got 7"),
     "out of range": ([_frame()] * 60 + [_frame(light=[600] + [500] * 7)], "record", "0..525"),
-    "fractional": ([_frame()] * 60 + [_frame(proximity=[0.5] * 8)], "record", "0..1023"),
+    "fractional": ([_frame()] * 60 + [_frame(proximity=[0.5] * 8)], "record",
+                   "message 61, proximity[0]: expected an integer, got 0.5"),
+    "frames of the wrong shape": ([_frame(proximity=[[0] * 8])] * 60, "record",
+                                  "message 1, proximity: expected 8 items, got 1"),
+    "nested values": ([_frame()] * 60 + [_frame(light=[[500]] * 8)], "record",
+                      "message 61, light[0]: expected an integer, got [500]"),
+    "not an object": ([_frame()] * 60 + [[1, 2, 3]], "record",
+                      "message 61: expected an object, got [1, 2, 3]"),
+    "no light": ([_frame()] * 60 + [{"t_ns": 0, "proximity": [0] * 8, "label": "ambient"}], "record",
+                 "message 61, light: missing"),
     "unknown label": ([_frame(label="lamp-on")] * 60, "record", "unknown label 'lamp-on'"),
     "no label": ([_frame(label="")] * 60, "record", "no label"),
 }

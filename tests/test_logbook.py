@@ -378,3 +378,91 @@ def test_foxglove_layout_refers_to_what_the_logs_hold():
         topic = next(t for t in sorted(TOPICS, key=len, reverse=True) if path.startswith(t))
         fields = [f for f in re.sub(r"\[\d+\]", "", path[len(topic):]).split(".") if f]
         assert _resolve(SCHEMAS[TOPICS[topic]], fields), path
+
+
+# ---- what is read is checked against the schemas the writer declares
+
+def test_schema_checker_names_the_field():
+    from khepera_s2r.schema import Mismatch, compile_schema
+
+    check = compile_schema(SCHEMAS["khepera_s2r.Step"])
+    good = plain(synthetic_steps(1))[0] | {"t_ns": 0}
+    check(good)
+    check(good | {"true_pose": None, "link": None, "distance_to_lamp_m": None})
+    for change, where, problem in [
+            ({"proximity": [0] * 7}, "proximity", "expected 8 items, got 7"),
+            ({"light": [500] * 7 + ["x"]}, "light[7]", "expected an integer, got 'x'"),
+            ({"light": [500] * 7 + [True]}, "light[7]", "expected an integer, got True"),
+            ({"detector_output": [0.5] * 7 + [float("nan")]}, "detector_output[7]", "a number"),
+            ({"command": {"left": 1}}, "command.right", "missing"),
+            ({"true_pose": {"x_m": "0.5", "y_m": 0.5, "heading_deg": 0}}, "true_pose.x_m",
+             "expected a number, got '0.5'"),
+            ({"action": "JUMP"}, "action", "'JUMP' is not one of TL, TR, MF, RM, ST"),
+            ({"collision": 1}, "collision", "expected true or false, got 1"),
+            ({"hit": 1.0}, "hit", "expected an integer, got 1.0"),
+            ({"distance_to_lamp_m": "far"}, "distance_to_lamp_m", "expected a number")]:
+        with pytest.raises(Mismatch) as e:
+            check(good | change)
+        assert (e.value.path, problem in e.value.problem) == (where, True), e.value
+    with pytest.raises(Mismatch, match="missing") as e:
+        check({k: v for k, v in good.items() if k != "hit"})
+    assert e.value.path == "hit"
+    with pytest.raises(Mismatch, match="expected an object"):
+        check([good])
+
+
+def test_every_message_written_matches_its_schema(tmp_path):
+    """The reader checks against SCHEMAS, so every writer's message must match them."""
+    from khepera_s2r.schema import compile_schema
+
+    path = tmp_path / "run.mcap"
+    write_run(path, n=60)
+    with LogWriter(tmp_path / "gen.mcap", "evolve", {}) as w:
+        w.write_generation(0, {"generation": 0, "best_fitness": 0.9, "mean_fitness": 1.0,
+                               "median_fitness": 1.0, "mean_hits": 0.1, "best_hits": 1,
+                               "mean_collisions": 2.0, "seconds": 0.5})
+        w.write_frame(1, {"proximity": np.zeros(8, int), "light": np.full(8, 500),
+                          "label": "ambient"})
+    seen = set()
+    for p in (path, tmp_path / "gen.mcap"):
+        with open(p, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages():
+                compile_schema(SCHEMAS[schema.name])(json.loads(message.data))
+                seen.add(channel.topic)
+    assert seen == {STEP, TF, ARENA, EVENTS, "/khepera/generation", "/khepera/frame"}
+
+
+@pytest.mark.parametrize("edit, problem", [
+    (lambda m: {k: v for k, v in m.items() if k != "t_ns"}, "t_ns: missing"),
+    (lambda m: m | {"light": [500] * 7 + ["x"]}, "light[7]: expected an integer, got 'x'"),
+    (lambda m: m | {"command": {"left": 1, "right": None}},
+     "command.right: expected an integer, got None"),
+    (lambda m: m | {"odometry": {"x_m": 0.1, "y_m": 0.2}}, "odometry.heading_deg: missing"),
+])
+def test_malformed_messages_in_a_sound_file_name_message_and_field(tmp_path, edit, problem):
+    path = tmp_path / "odd.mcap"
+    with LogWriter(path, "simulate", {}) as w:
+        for i, s in enumerate(plain(synthetic_steps(3))):
+            msg = {"t_ns": i * 100_000_000, **s}
+            # _add, not write_step: as another program, or a hand, might write it
+            w._add(STEP, i * 100_000_000, edit(msg) if i == 2 else msg)
+    with pytest.raises(InputError) as e:
+        read_log(path)
+    assert f"{path}: /khepera/step message 3, {problem}" in str(e.value)
+
+
+def test_a_scene_with_a_malformed_arena_is_refused(tmp_path):
+    from khepera_s2r.logbook import scene_update
+
+    path = tmp_path / "scene.mcap"
+    with LogWriter(path, "simulate", {}) as w:
+        w.write_scene(0, ARENA_DESC | {"lamps": [{"x_m": "left", "y_m": 0.5}]})
+    with pytest.raises(InputError, match=r"/arena message 1, entities\[0\]\.spheres\[0\]\.pose"
+                                         r"\.position\.x: expected a number, got 'left'"):
+        read_log(path)
+    scene = scene_update(0, ARENA_DESC)   # sound primitives, but the description they carry:
+    scene["entities"][0]["metadata"][0]["value"] = json.dumps({"lamps": [{"x_m": "left"}]})
+    with LogWriter(path, "simulate", {}, overwrite=True) as w:
+        w._add(ARENA, 0, scene)
+    with pytest.raises(InputError, match=r"/arena message 1, arena lamps\[0\]\.y_m: missing"):
+        read_log(path)

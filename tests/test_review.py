@@ -4,16 +4,18 @@ of a cut log, bad input. The logs are real MCAP files written by the logbook."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 
-from khepera_s2r.errors import InputError, KheperaError
-from khepera_s2r.logbook import LogWriter
+from khepera_s2r.errors import InputError
+from khepera_s2r.logbook import STEP, LogWriter
 from khepera_s2r.review import review, summary_text
 
-from test_logbook import synthetic_steps, write_run
+from test_logbook import plain, synthetic_steps, write_run
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -101,7 +103,7 @@ def test_evolution_log(tmp_path):
     assert (g["count"], g["best_fitness_first"], g["best_fitness_last"]) == (5, 1.0, 41.0)
     assert [p.split("/")[-1] for p in result["plots"]] == ["evolve_evolution.png"]
     assert "best fitness last" in summary_text(result)
-    with pytest.raises(KheperaError, match="nothing to render"):
+    with pytest.raises(InputError, match="nothing to render"):
         review([str(path)], video=str(tmp_path / "v.mp4"))
 
 
@@ -128,6 +130,28 @@ def test_bad_input(tmp_path):
         review([str(junk)])
     with pytest.raises(InputError):
         review([])
+
+
+@pytest.mark.parametrize("plots", [False, True])
+def test_malformed_steps_are_one_line_with_and_without_plots(tmp_path, plots):
+    """A sound MCAP file whose step messages lack fields or carry the wrong types."""
+    path = tmp_path / "odd.mcap"
+    steps = plain(synthetic_steps(5))
+    with LogWriter(path, "simulate", {}) as w:
+        for i, st in enumerate(steps):
+            msg = {"t_ns": i * 10**8, **st}
+            if i == 3:
+                msg = msg | {"proximity": ["near"] * 8}
+            if i == 4:
+                del msg["command"]
+            w._add(STEP, i * 10**8, msg)
+    r = subprocess.run([sys.executable, "-m", "khepera_s2r.cli", "review", str(path),
+                        *(["--plots", str(tmp_path / "plots")] if plots else [])],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    assert r.stderr == (f"khepera-s2r: error: {path}: /khepera/step message 4, proximity[0]: "
+                        "expected an integer, got 'near'\n")
+    assert not (tmp_path / "plots").exists()
 
 
 def test_logs_written_by_simulate_deploy_and_record(tmp_path):
