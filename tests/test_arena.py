@@ -74,6 +74,13 @@ MALFORMED = [
     ("short_size", "size_m = [1.0]\n", "size_m"),
     ("unknown_in_table", GOOD + "[[cylinder]]\nx_m = 0.5\ny_m = 0.5\nradius = 0.1\n", "cylinder[0].radius"),
     ("bad_light", GOOD + '[room]\n[[room.light]]\nkind = "laser"\nintensity = 1\n', "room.light[0].kind"),
+    ("lamp_beyond", GOOD + "[[lamp]]\nx_m = -0.1\ny_m = 0.5\n", "lamp[0].x_m"),
+    ("negative_size", "size_m = [-1.0, 1.0]\n", "size_m"),
+    ("negative_wall", GOOD + "wall_thickness_m = -0.02\n", "wall_thickness_m"),
+    ("negative_box", GOOD + "[[box]]\nx_m = 0.5\ny_m = 0.5\nwidth_m = -0.1\ndepth_m = 0.1\n", "box[0].width_m"),
+    ("negative_radius", GOOD + "[[cylinder]]\nx_m = 0.5\ny_m = 0.5\nradius_m = -0.1\n", "cylinder[0].radius_m"),
+    ("negative_post", GOOD + "[[lamp]]\nx_m = 0.5\ny_m = 0.5\nradius_m = -0.01\n", "lamp[0].radius_m"),
+    ("infinite", GOOD + "[[lamp]]\nx_m = inf\ny_m = 0.5\n", "lamp[0].x_m"),
 ]
 
 
@@ -287,3 +294,15 @@ def test_bullet_bodies_match_the_2d_geometry():
         assert geo.signed_distance(miss[..., 0], miss[..., 1])[0].min() > -1e-4
     finally:
         world.close()
+
+
+def test_a_description_reads_back_as_its_arena():
+    from khepera_s2r.sim.arena import arena_from_description, builtin_arenas
+
+    for name in builtin_arenas():
+        arena = load_arena(name)
+        assert arena_from_description(arena.describe(), "x") == arena
+    bad = load_arena("paper").describe()
+    bad["lamps"][0]["x_m"] = 7.0
+    with pytest.raises(InputError, match="lamp"):
+        arena_from_description(bad, "checkpoint.json: arena")

@@ -257,6 +257,6 @@ def test_help_lists_every_command(cli):
 @pytest.mark.parametrize("pose", ["1,2", "a,b,c", "0.5,0.5,nan", "0.5;0.5;0", "1,2,3,4"])
 def test_bad_pose_is_a_one_line_error(cli, pose):
     r = cli("sense", f"--pose={pose}")
-    assert r.returncode != 0 and r.stdout == ""
+    assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "pose" in lines[0] and "Traceback" not in r.stderr

@@ -4,13 +4,17 @@ hits, and the batched world against single robots with the same seeds."""
 from __future__ import annotations
 
 import math
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from khepera_s2r.errors import KheperaError
+from khepera_s2r.errors import InputError, KheperaError
+from khepera_s2r.paths import ROOT
 from khepera_s2r.robot import profile
-from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, Light
+from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, Light, load_arena
 from khepera_s2r.sim.bullet import p
 from khepera_s2r.sim.world import HIT_RADIUS_M, REARM_RADIUS_M, SimRobot, World
 
@@ -425,3 +429,29 @@ def test_world_rejects_bad_arguments():
             w.reset(np.zeros((2, 3)) + 0.5, [np.random.SeedSequence(0)])
     finally:
         w.close()
+
+
+@pytest.mark.parametrize("pose, problem", [
+    ((1.5, 0.5, 0), "outside arena paper"), ((0.5, -0.01, 0), "outside arena paper"),
+    ((math.inf, 0.5, 0), "finite"), ((0.5, 0.5, math.nan), "finite"),
+    ((0.5, 0.99, 0), "overlaps wall"), ((0.15, 0.85, 0), "overlaps lamp[0]'s post"),
+    ((0.5, 0.5, 0), "overlaps box[0]"),
+])
+def test_a_start_pose_outside_or_inside_a_solid_is_refused(pose, problem):
+    arena = clutter() if "box" in problem else load_arena("paper")
+    with pytest.raises(InputError, match=re.escape(problem)):
+        SimRobot(arena, pose)
+    SimRobot(load_arena("paper"), (0.5, 1.0 - 0.0276, 0))   # touching a wall is allowed
+
+
+@pytest.mark.parametrize("argv", [
+    ["sense", "--pose", "0.15,0.85,0"],
+    ["simulate", "khepera_s2r/control/programs/light_seeker.sexp", "--pose", "0.5,0.99,90"],
+    ["fake-robot", "--pose", "2,0.5,0"],
+    ["sense", "--pose", "0.5,inf,0"],
+])
+def test_commands_refuse_such_poses_in_one_line(argv):
+    r = subprocess.run([sys.executable, "-m", "khepera_s2r.cli", *argv], capture_output=True,
+                       text=True, cwd=ROOT, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    assert len(r.stderr.splitlines()) == 1 and "pose" in r.stderr
