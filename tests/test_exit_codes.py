@@ -1,0 +1,163 @@
+"""The README's table of exit codes, walked row by row through the real command in a subprocess,
+and the bad inputs the error contract names: one line on stderr, the documented code, no
+traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from khepera_s2r.paths import ROOT
+
+SEEKER = "khepera_s2r/control/programs/light_seeker.sexp"
+
+
+def khepera(*args, env=None, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "khepera_s2r.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120,
+                          env=None if env is None else os.environ | env, **kw)
+
+
+def started(*args, **kw) -> subprocess.Popen:
+    # SIGINT as from a terminal: a child of a non-interactive shell may inherit it ignored
+    return subprocess.Popen([sys.executable, "-m", "khepera_s2r.cli", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
+
+
+def one_line(stderr: str) -> str:
+    assert "Traceback" not in stderr, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def readme_codes() -> dict[int, str]:
+    """The exit-code table of the README: code -> meaning."""
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("### Exit codes"):]
+    section = section[: section.index("\n\n", section.index("|---"))]
+    return {int(m[1]): m[2] for m in re.finditer(r"^\| `?(\d+)`? \| ([^|]+) \|", section, re.M)}
+
+
+def test_every_row_of_the_exit_code_table(tmp_path):
+    rows = readme_codes()
+    assert sorted(rows) == [0, 1, 2, 3, 4, 130]
+    walked = set()
+
+    # 0: success
+    r = khepera("sense", "--pose", "0.5,0.5,0", "--json")
+    assert r.returncode == 0 and r.stderr == "" and json.loads(r.stdout)["light"]
+    # 0 as well: deploy and fake-robot stop cleanly on Ctrl-C
+    fake = started("fake-robot", "--seed", 1)
+    assert fake.stdout.readline().startswith("PORT ")
+    fake.send_signal(signal.SIGINT)
+    out, err = fake.communicate(timeout=30)
+    assert fake.returncode == 0 and err == "" and out.startswith("stopped after ")
+    walked.add(0)
+
+    # 1: a bug, which keeps its traceback (a command that divides by zero, in the real main)
+    r = subprocess.run([sys.executable, "-c", "import sys, khepera_s2r.cli as c\n"
+                        "c.cmd_arena = lambda args: 1 / 0\nsys.exit(c.main(['arena']))"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 1 and "Traceback" in r.stderr and "ZeroDivisionError" in r.stderr
+    walked.add(1)
+
+    # 2: bad input, a file or an argument (usage errors included)
+    bad = tmp_path / "bad.sexp"
+    bad.write_text("(IOF MF XX)\n")
+    for args, words in [(["sense"], ["khepera-s2r sense:", "--pose", "--help"]),
+                        (["simulate", SEEKER, "--steps", "abc"], ["--steps", "'abc'"]),
+                        (["simulate", bad], ["bad.sexp:1:9", "XX"])]:
+        r = khepera(*args)
+        assert r.returncode == 2 and r.stdout == ""
+        line = one_line(r.stderr)
+        assert all(w in line for w in words), line
+    walked.add(2)
+
+    # 3: a lost link: a serial port that cannot be opened
+    log = tmp_path / "deploy.mcap"
+    r = khepera("deploy", SEEKER, "--port", tmp_path / "ttyNONE", "--log", log)
+    assert r.returncode == 3 and "cannot open serial port" in one_line(r.stderr)
+    walked.add(3)
+
+    # 4: the setup: the clone's data folders are not where KHEPERA_S2R_HOME says
+    r = khepera("sense", "--pose", "0.5,0.5,0", env={"KHEPERA_S2R_HOME": str(tmp_path)})
+    assert r.returncode == 4 and "KHEPERA_S2R_HOME" in one_line(r.stderr)
+    walked.add(4)
+
+    # 130: Ctrl-C anywhere else; an evolution so interrupted resumes
+    out_dir = tmp_path / "run"
+    evolve = started("evolve", "--population", 6, "--generations", 500, "--steps", 60,
+                     "--workers", 1, "--quiet", "--out", out_dir)
+    while not (out_dir / "checkpoint.json").exists() and evolve.poll() is None:
+        time.sleep(0.02)
+    evolve.send_signal(signal.SIGINT)
+    _, err = evolve.communicate(timeout=60)
+    assert evolve.returncode == 130 and one_line(err) == "khepera-s2r: interrupted"
+    walked.add(130)
+
+    assert walked == set(rows)
+
+
+BAD_INPUTS = {
+    "pose outside the arena": (["sense", "--pose", "1.5,0.5,0"], "outside arena paper"),
+    "pose not finite": (["sense", "--pose", "0.5,nan,0"], "finite"),
+    "pose inside a lamp post": (["simulate", SEEKER, "--pose", "0.85,0.15,0"], "overlaps lamp[1]"),
+    "fake robot in a wall": (["fake-robot", "--pose", "0.01,0.5,0"], "overlaps wall"),
+    "population 1": (["evolve", "--population", "1"], "--population: must be at least 2"),
+    "negative steps": (["simulate", SEEKER, "--steps", "-5"], "--steps: must be at least 1"),
+    "period 0": (["deploy", SEEKER, "--port", "khepera-sim://", "--period", "0"],
+                 "--period: must be a positive number of seconds"),
+    "negative seed": (["sense", "--pose", "0.5,0.5,0", "--seed", "-1"], "--seed"),
+    "unknown command": (["dance"], "invalid choice: 'dance'"),
+    "perceptrons onto a file": (["train-perceptrons", "--out", "calibration/default.json"],
+                                "exists; pass --force"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_arguments_exit_2_in_one_line(case):
+    args, words = BAD_INPUTS[case]
+    r = khepera(*args)
+    assert r.returncode == 2 and r.stdout == ""
+    assert words in one_line(r.stderr)
+
+
+def test_an_out_folder_that_exists_is_not_overwritten(tmp_path):
+    (tmp_path / "mine.txt").write_text("keep")
+    r = khepera("evolve", "--population", 4, "--generations", 1, "--steps", 10, "--out", tmp_path)
+    assert r.returncode == 2 and "not empty" in one_line(r.stderr)
+    assert [p.name for p in tmp_path.iterdir()] == ["mine.txt"]
+
+
+@pytest.mark.parametrize("value", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_perceptron_files_with_non_finite_numbers(tmp_path, value):
+    text = (ROOT / "calibration" / "default.json").read_text()
+    for where, pattern in (("weights", r'("weights": \[\s*\[\s*)[-0-9.e]+'),
+                           ("thresholds", r'("thresholds": \[\s*)[-0-9.e]+')):
+        path = tmp_path / f"{where}.json"
+        edited = re.sub(pattern, lambda m: m[1] + value, text, count=1)
+        assert edited != text
+        path.write_text(edited)
+        r = khepera("simulate", SEEKER, "--steps", 5, "--perceptrons", path)
+        assert r.returncode == 2 and where in one_line(r.stderr) and str(path) in r.stderr
+
+
+def test_a_bad_file_leaves_nothing_half_written(tmp_path):
+    log = tmp_path / "life.mcap"
+    r = khepera("simulate", SEEKER, "--steps", 5, "--pose", "0.5,0.5,0", "--log", log)
+    assert r.returncode == 0, r.stderr
+    before = log.read_bytes()
+    r = khepera("simulate", SEEKER, "--steps", 5, "--log", log)
+    assert r.returncode == 2 and "already exists" in one_line(r.stderr)
+    assert log.read_bytes() == before
+    assert sorted(p.name for p in Path(tmp_path).iterdir()) == ["life.mcap"]
