@@ -129,30 +129,42 @@ class Geometry:
 
     def signed_distance(self, px: np.ndarray, py: np.ndarray):
         """Signed distance from points (any shape S) to every solid, and the outward unit normal
-        at the closest boundary point: arrays of shape S + (M,)."""
+        at the closest boundary point: arrays of shape S + (M,). The hot path of contacts: the
+        rare branches (a point inside a box, at a circle's centre) are taken only when needed."""
         px, py = px[..., None], py[..., None]
-        # boxes, in each box's own frame
-        dx, dy = px - self.box_c[:, 0], py - self.box_c[:, 1]
-        qx = dx * self.box_cos + dy * self.box_sin
-        qy = -dx * self.box_sin + dy * self.box_cos
-        ax, ay = np.abs(qx) - self.box_h[:, 0], np.abs(qy) - self.box_h[:, 1]
-        ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
-        out = np.hypot(ox, oy)
-        inside = out == 0.0
-        bd = np.where(inside, np.maximum(ax, ay), out)
-        sx, sy = np.sign(qx) + (qx == 0), np.sign(qy) + (qy == 0)
-        lx = np.where(inside, np.where(ax >= ay, sx, 0.0), ox * sx / np.where(inside, 1.0, out))
-        ly = np.where(inside, np.where(ax >= ay, 0.0, sy), oy * sy / np.where(inside, 1.0, out))
-        bnx = lx * self.box_cos - ly * self.box_sin
-        bny = lx * self.box_sin + ly * self.box_cos
-        # circles
-        cx, cy = px - self.circ[:, 0], py - self.circ[:, 1]
-        r = np.hypot(cx, cy)
-        safe = np.where(r > 0, r, 1.0)
-        cd = r - self.circ[:, 2]
-        cnx, cny = np.where(r > 0, cx / safe, 1.0), np.where(r > 0, cy / safe, 0.0)
-        return (np.concatenate([bd, cd], axis=-1), np.concatenate([bnx, cnx], axis=-1),
-                np.concatenate([bny, cny], axis=-1))
+        nb = len(self.box_c)
+        shape = px.shape[:-1] + (nb + len(self.circ),)
+        d, nx, ny = np.empty(shape), np.empty(shape), np.empty(shape)
+        if nb:   # boxes, in each box's own frame
+            c, s = self.box_cos, self.box_sin
+            dx, dy = px - self.box_c[:, 0], py - self.box_c[:, 1]
+            qx, qy = dx * c + dy * s, dy * c - dx * s
+            ax, ay = np.abs(qx) - self.box_h[:, 0], np.abs(qy) - self.box_h[:, 1]
+            ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
+            out = np.hypot(ox, oy, out=d[..., :nb])
+            sx, sy = np.where(qx < 0, -1.0, 1.0), np.where(qy < 0, -1.0, 1.0)
+            inside = out == 0.0
+            if inside.any():
+                d[..., :nb] = np.where(inside, np.maximum(ax, ay), out)
+                den = np.where(inside, 1.0, out)
+                lx = np.where(inside, np.where(ax >= ay, sx, 0.0), ox * sx / den)
+                ly = np.where(inside, np.where(ax >= ay, 0.0, sy), oy * sy / den)
+            else:
+                lx, ly = ox * sx / out, oy * sy / out
+            np.subtract(lx * c, ly * s, out=nx[..., :nb])
+            np.add(lx * s, ly * c, out=ny[..., :nb])
+        if len(self.circ):
+            cx, cy = px - self.circ[:, 0], py - self.circ[:, 1]
+            r = np.hypot(cx, cy)
+            np.subtract(r, self.circ[:, 2], out=d[..., nb:])
+            if (r > 0).all():
+                np.divide(cx, r, out=nx[..., nb:])
+                np.divide(cy, r, out=ny[..., nb:])
+            else:
+                safe = np.where(r > 0, r, 1.0)
+                nx[..., nb:] = np.where(r > 0, cx / safe, 1.0)
+                ny[..., nb:] = np.where(r > 0, cy / safe, 0.0)
+        return d, nx, ny
 
     def segment_may_hit(self, ax, ay, bx, by, margin: float, skip: np.ndarray | None = None):
         """Whether segments a->b (shape S) pass within ``margin`` of any solid: a conservative
