@@ -1,9 +1,11 @@
 """The IR proximity model (PyBullet ray casts) and the ambient-light model (lamps and room lights,
 with occlusion rays), vectorised over robots. Every parameter comes from the robot profile.
 
-Speed comes from casting only the rays that can hit: a proximity ray is cast only for a sensor
-within range of a solid, and an occlusion ray only for a sensor-lamp line that passes near an
-interior solid (the surrounding walls can never stand between two points inside the arena).
+Speed comes from casting only the rays that can hit: a proximity ray is cast only if it passes
+within a hair of a solid (tested in 2-D against the solids near the robot), and an occlusion ray
+only for a sensor-lamp line that passes near an interior solid (the surrounding walls can never
+stand between two points inside the arena). Culling never changes a reading: a ray not cast is a
+ray that would have missed.
 """
 
 from __future__ import annotations
@@ -14,7 +16,13 @@ from .bullet import p
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry
 
-MAX_RAYS = 8192      # per rayTestBatch call: pybullet answers nothing for 16384 or more
+# Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
+# a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
+MAX_RAYS = 1024
+# How near a solid a proximity ray must pass to be cast: Bullet's ray cast is exact to 1e-6 m on
+# an axis-aligned box, but stops up to about 1 mm short of a rotated box or a cylinder.
+CULL_MARGIN_M = 1e-4
+CULL_MARGIN_ROUND_M = 3e-3
 
 
 def cast_rays(client: int, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
@@ -58,46 +66,74 @@ class Sensors:
         a = profile.prox_ray_half_angle_rad
         k = len(profile.prox_ray_weights)
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
+        nb = len(self.geo.boxes)
+        straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
+        self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
+        self.circ_x, self.circ_y = self.geo.circ[:, 0], self.geo.circ[:, 1]
+        self.circ_reach2 = (self.geo.circ[:, 2] + CULL_MARGIN_ROUND_M) ** 2
+        self.n_boxes = nb
         self.rays_cast = 0   # running count, for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
     # -- proximity -----------------------------------------------------------------------------
-    def proximity(self, sx: np.ndarray, sy: np.ndarray, sth: np.ndarray,
-                  near: np.ndarray) -> np.ndarray:
-        """Noise-free values (N, 8) for sensors at (sx, sy) facing sth; only robots flagged
-        ``near`` (N,) can be within range of a solid."""
+    def proximity(self, sx: np.ndarray, sy: np.ndarray, sth: np.ndarray, cx: np.ndarray,
+                  cy: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """Noise-free values (N, 8) for sensors at (sx, sy) facing sth on robots centred at
+        (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid."""
         pr = self.p
+        rng_m = pr.prox_range_m
         values = np.zeros(sx.shape)
         idx = np.flatnonzero(near) if self.cull else np.arange(len(sx))
         if idx.size == 0:
             return values
-        d, nx, ny = self.geo.signed_distance(sx[idx], sy[idx])        # (K, 8, M)
-        ang = sth[idx][..., None] + self.ray_offsets                  # (K, 8, rays)
+        fx, fy = sx[idx], sy[idx]                                      # (K, 8)
+        ang = sth[idx][..., None] + self.ray_offsets                   # (K, 8, rays)
         ux, uy = np.cos(ang), np.sin(ang)
-        # A convex solid lies behind the tangent line at its closest point (distance d, outward
-        # normal n); a ray of length L can reach it only if it gets that deep: L (-u . n) >= d.
-        # Rays that cannot are not cast (``cull`` off casts them all, for the tests).
-        depth = -(ux[..., None] * nx[:, :, None] + uy[..., None] * ny[:, :, None]) * pr.prox_range_m
-        cast = (depth >= d[:, :, None]).any(axis=-1) | (not self.cull)   # (K, 8, rays)
+        if self.cull:
+            cast = self._may_hit(fx, fy, ux, uy, cx[idx], cy[idx])
+        else:
+            cast = np.ones(ang.shape, bool)
         ki, si, ri = np.nonzero(cast)
         if ki.size == 0:
             return values
-        fx, fy = sx[idx[ki], si], sy[idx[ki], si]
-        z = np.full(fx.shape, pr.prox_height_m)
-        dx, dy = ux[ki, si, ri], uy[ki, si, ri]
+        rx, ry = fx[ki, si], fy[ki, si]
         frac = np.ones(cast.shape)
-        frac[ki, si, ri] = self._cast(np.stack([fx, fy, z], -1),
-                                      np.stack([fx + pr.prox_range_m * dx, fy + pr.prox_range_m * dy, z], -1))
-        rows = idx
-        v = np.interp(frac * pr.prox_range_m, pr.prox_curve_m, pr.prox_curve_value, right=0.0)
+        frac[ki, si, ri] = self._cast(rx, ry, rx + rng_m * ux[ki, si, ri], ry + rng_m * uy[ki, si, ri])
+        v = np.interp(frac * rng_m, pr.prox_curve_m, pr.prox_curve_value, right=0.0)
         acc = np.zeros(v.shape[:2])
         for j, w in enumerate(pr.prox_ray_weights):   # fixed order: same bits for any batch size
             acc += w * v[..., j]
-        values[rows] = acc
+        values[idx] = acc
         return values
 
-    def _cast(self, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
-        self.rays_cast += len(frm)
+    def _may_hit(self, fx, fy, ux, uy, cx, cy) -> np.ndarray:
+        """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
+        robots centred at (cx, cy): a conservative 2-D test, cheap next to a cast."""
+        rng_m, nb = self.p.prox_range_m, self.n_boxes
+        ux4, uy4 = ux[..., None], uy[..., None]
+        hit = np.zeros(ux.shape, bool)
+        if nb:
+            # A box lies beyond the tangent line at its point closest to the robot's centre
+            # (distance d, outward normal n): a ray can reach it only if it crosses that line.
+            d, nx, ny = self.geo.signed_distance(cx, cy)
+            bx, by = nx[:, None, None, :nb], ny[:, None, None, :nb]
+            ahead = ((fx - cx[:, None])[..., None, None] * bx + (fy - cy[:, None])[..., None, None] * by)
+            depth = np.maximum(-(ux4 * bx + uy4 * by) * rng_m, 0.0)
+            hit |= (depth + self.box_margin >= d[:, None, None, :nb] + ahead).any(axis=-1)
+        if len(self.circ_x):   # circles exactly: the ray's closest approach to the centre
+            wx, wy = (self.circ_x - fx[..., None])[:, :, None], (self.circ_y - fy[..., None])[:, :, None]
+            t = np.minimum(np.maximum(ux4 * wx + uy4 * wy, 0.0), rng_m)
+            ex, ey = wx - t * ux4, wy - t * uy4
+            hit |= (ex * ex + ey * ey <= self.circ_reach2).any(axis=-1)
+        return hit
+
+    def _cast(self, fx, fy, tx, ty) -> np.ndarray:
+        """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty)."""
+        k = len(fx)
+        frm, to = np.empty((k, 3)), np.empty((k, 3))
+        frm[:, 0], frm[:, 1], frm[:, 2] = fx, fy, self.p.prox_height_m
+        to[:, 0], to[:, 1], to[:, 2] = tx, ty, self.p.prox_height_m
+        self.rays_cast += k
         return cast_rays(self.client, frm, to)
 
     # -- light ---------------------------------------------------------------------------------
@@ -128,7 +164,7 @@ class Sensors:
     def _cone(self, cos_angle: np.ndarray) -> np.ndarray:
         """Angular response: cos(angle * 90 / cone) inside the cone, 0 outside (Michel's model
         with a 60-degree cone is cos(1.5 angle))."""
-        ang = np.arccos(np.clip(cos_angle, -1.0, 1.0))
+        ang = np.arccos(np.minimum(np.maximum(cos_angle, -1.0), 1.0))
         half = self.p.light_cone_half_angle_rad
         return np.where(ang < half, np.cos(ang * (np.pi / 2) / half), 0.0)
 
@@ -137,12 +173,8 @@ class Sensors:
         ray only where the robot-lamp line passes near one."""
         if len(self.interior.boxes) + len(self.interior.circ) == 0:
             return
-        n, L = sx.shape[0], len(self.lamp_xy)
-        ax, ay = np.broadcast_to(cx[:, None], (n, L)), np.broadcast_to(cy[:, None], (n, L))
-        bx = np.broadcast_to(self.lamp_xy[:, 0], (n, L))
-        by = np.broadcast_to(self.lamp_xy[:, 1], (n, L))
-        maybe = self.interior.segment_may_hit(ax, ay, bx, by, self.p.radius_m + 1e-3,
-                                              np.broadcast_to(self.lamp_skip, (n,) + self.lamp_skip.shape))
+        maybe = self.interior.segment_may_hit(cx[:, None], cy[:, None], self.lamp_xy[:, 0],
+                                              self.lamp_xy[:, 1], self.p.radius_m + 1e-3, self.lamp_skip)
         maybe |= not self.cull
         ri, li = np.nonzero(maybe)
         if ri.size == 0:
@@ -157,10 +189,7 @@ class Sensors:
         tx, ty = self.lamp_xy[l, 0], self.lamp_xy[l, 1]
         dist = np.hypot(tx - fx, ty - fy)
         stop = np.clip(dist - self.lamp_r[l] - 1e-3, 1e-4, None) / np.maximum(dist, 1e-9)
-        z = np.full(fx.shape, self.p.prox_height_m)
-        frm = np.stack([fx, fy, z], -1)
-        to = np.stack([fx + (tx - fx) * stop, fy + (ty - fy) * stop, z], -1)
-        blocked = self._cast(frm, to) < 1.0
+        blocked = self._cast(fx, fy, fx + (tx - fx) * stop, fy + (ty - fy) * stop) < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
 
     def light(self, e: np.ndarray) -> np.ndarray:
@@ -168,14 +197,21 @@ class Sensors:
         return pr.light_dark - (pr.light_dark - pr.light_bright) * e / (1.0 + e)
 
     # -- one frame -----------------------------------------------------------------------------
-    def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
+    def model(self, sx, sy, sth, cx, cy, near):
+        """Noise-free proximity and light values (N, 8) each, as floats."""
+        return self.proximity(sx, sy, sth, cx, cy, near), self.light(self.irradiance(sx, sy, sth, cx, cy))
+
+    def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)
         are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light)."""
         pr = self.p
-        prox = self.proximity(sx, sy, sth, near)
-        light = self.light(self.irradiance(sx, sy, sth, cx, cy))
         if self.noise and u is not None:
             prox = prox * (1.0 + pr.prox_noise * (2.0 * u[:, :8] - 1.0))
             light = light * (1.0 + pr.light_noise * (2.0 * u[:, 8:] - 1.0))
-        return (np.clip(np.rint(prox), 0, pr.prox_max).astype(np.int64),
-                np.clip(np.rint(light), 0, pr.light_max).astype(np.int64))
+        return (np.minimum(np.maximum(np.rint(prox), 0), pr.prox_max).astype(np.int64),
+                np.minimum(np.maximum(np.rint(light), 0), pr.light_max).astype(np.int64))
+
+    def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
+        """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
+        ``near`` (N,) flags the robots that may be within range of a solid."""
+        return self.quantize(*self.model(sx, sy, sth, cx, cy, near), u)

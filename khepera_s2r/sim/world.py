@@ -59,6 +59,8 @@ class World:
         self.lamps = np.array([[lp.x_m, lp.y_m] for lp in arena.lamps if lp.on]).reshape(-1, 2)
         self.lamp_index = np.array([i for i, lp in enumerate(arena.lamps) if lp.on], dtype=int)
         self.reach_m = float(np.hypot(*pr.sensor_xy_m.T).max() + pr.prox_range_m)
+        self.motor_band = np.array([pr.translation_noise, pr.rotation_noise])
+        self._seen = None   # poses of the last read, and its noise-free values
         if mode == "dynamic":
             self._setup_dynamic()
         self.x = self.y = self.th = None
@@ -132,6 +134,7 @@ class World:
         # a robot placed at a lamp has not reached it: that lamp counts once it has left
         self.armed = self._lamp_distance() >= HIT_RADIUS_M
         self.events = Events(np.zeros(self.n, bool), np.full(self.n, -1))
+        self._seen = None
 
     def poses(self) -> np.ndarray:
         """True poses (N, 3): x_m, y_m, heading_deg in (-180, 180]."""
@@ -139,28 +142,48 @@ class World:
         return np.stack([self.x, self.y, h], axis=1)
 
     # -- the robot interface, batched -----------------------------------------------------------
-    def sensor_poses(self):
+    def sensor_poses(self, rows=slice(None)):
+        """Sensor positions and headings (N, 8) each, of all robots or of ``rows``."""
         pr = self.pr
         if self.mode == "dynamic":
-            return self._dyn_sensor_poses()
-        c, s = np.cos(self.th)[:, None], np.sin(self.th)[:, None]
+            return tuple(a[rows] for a in self._dyn_sensor_poses())
+        x, y, th = self.x[rows], self.y[rows], self.th[rows]
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
         ox, oy = pr.sensor_xy_m[:, 0], pr.sensor_xy_m[:, 1]
-        return (self.x[:, None] + c * ox - s * oy, self.y[:, None] + s * ox + c * oy,
-                self.th[:, None] + pr.sensor_heading_rad)
+        return (x[:, None] + c * ox - s * oy, y[:, None] + s * ox + c * oy,
+                th[:, None] + pr.sensor_heading_rad)
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
-        sx, sy, sth = self.sensor_poses()
-        near = self._clearance + self.pr.radius_m < self.reach_m
         u = self.sense_noise.next() if self.noise else None
-        return self.sensors.read(sx, sy, sth, self.x, self.y, near, u)
+        pose = (self.x, self.y, self.th)
+        if self._seen is None or self.mode == "dynamic":
+            self._clean = self._model(slice(None))
+        else:   # a robot that has not moved since the last read sees what it saw then
+            moved = np.flatnonzero((self.x != self._seen[0]) | (self.y != self._seen[1])
+                                   | (self.th != self._seen[2]))
+            if moved.size == self.n:
+                self._clean = self._model(slice(None))
+            elif moved.size:
+                prox, light = self._model(moved)
+                self._clean[0][moved], self._clean[1][moved] = prox, light
+        self._seen = tuple(a.copy() for a in pose)
+        return self.sensors.quantize(*self._clean, u)
+
+    def _model(self, rows):
+        """Noise-free readings (K, 8), (K, 8) of ``rows``."""
+        sx, sy, sth = self.sensor_poses(rows)
+        near = self._clearance[rows] + self.pr.radius_m < self.reach_m
+        return self.sensors.model(sx, sy, sth, self.x[rows], self.y[rows], near)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
         m = self.pr.speed_max_units
-        self.cmd = np.clip(np.stack([left, right], axis=1).astype(float), -m, m)
+        cmd = np.empty((self.n, 2))
+        cmd[:, 0], cmd[:, 1] = left, right
+        self.cmd = np.minimum(np.maximum(cmd, -m), m)
         if self.noise:
             u = self.motor_noise.next()
-            self.factor = 1.0 + np.array([self.pr.translation_noise, self.pr.rotation_noise]) * (2 * u - 1)
+            self.factor = 1.0 + self.motor_band * (2 * u - 1)
 
     def advance(self, dt: float) -> Events:
         """Let dt seconds pass with the held commands; returns this step's events."""
@@ -172,7 +195,7 @@ class World:
         if self.mode == "dynamic":
             self._advance_dynamic(v, w, dt)
         else:
-            self.wheel_travel_m += np.stack([vl, vr], axis=1) * dt   # encoders count wheel turns
+            self.wheel_travel_m += self.cmd * pr.speed_unit_m_s * dt   # encoders count wheel turns
             self._move_kinematic(v, w, dt)
         self.t_ns += int(round(dt * 1e9))
         onset = self.contact & ~was
@@ -223,8 +246,13 @@ class World:
             rows = np.flatnonzero(pen.any(axis=1))
             if rows.size == 0:
                 break
-            x[rows] += (pen[rows] * nx[rows]).sum(axis=1)
-            y[rows] += (pen[rows] * ny[rows]).sum(axis=1)
+            px = x[rows] + (pen[rows] * nx[rows]).sum(axis=1)
+            py = y[rows] + (pen[rows] * ny[rows]).sum(axis=1)
+            moved = (px != x[rows]) | (py != y[rows])
+            if not moved.any():   # pushes below rounding: every further one would be the same
+                break
+            x[rows], y[rows] = px, py
+            rows = rows[moved]
             d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
         self.x[check], self.y[check] = x, y
         self._clearance[check] = np.maximum(d.min(axis=1) - r, 0.0)
