@@ -1,10 +1,17 @@
-"""``khepera-s2r bench``: robot move steps per second, measured in one run, for the naive way
-(one robot, dynamic mode, 100 Hz physics), one kinematic robot, and the batched kinematic world;
-optionally the wall time of a paper-scale evolution. Every robot runs the same random programs
-under the same sensor models (noise on), so the figures compare like with like."""
+"""``khepera-s2r bench``: robot move steps per second, every figure measured in one run and given
+as a ratio to the plain PyBullet loop a user would write first (one URDF robot per world, 100 Hz
+physics, one ray per IR sensor). Rows: that loop, the simulator's dynamic and kinematic modes on
+one robot, the batched kinematic world at each batch size asked for, the worker pool, and
+optionally a paper-scale evolution. All robots run the same programs (random ones, or a given
+population) under the default sensor models with noise. ``--profile`` shows where a batched
+step's time goes."""
 
 from __future__ import annotations
 
+import cProfile
+import math
+import pstats
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -12,17 +19,112 @@ from pathlib import Path
 import numpy as np
 
 from .control.perceptron import load_detectors
-from .control.program import ramped_half_and_half
+from .control.program import Cursor, Program, ramped_half_and_half, wheel_speeds
 from .control.runner import Runner
+from .errors import InputError
+from .evolve.executors import evaluate_population, local_pool
 from .evolve.fitness import Life, evaluate
 from .evolve.loop import Settings, start_pose
+from .files import load_json
+from .robot import profile, urdf_path
 from .seeding import child, rng
-from .sim.arena import load_arena
-from .sim.world import SimRobot
+from .sim.arena import OBSTACLE_GROUP, build_bodies, load_arena
+from .sim.bullet import p
+from .sim.world import ROBOT_GROUP, SimRobot
+
+N_SINGLE = 3   # programs lived one robot at a time (the first ones of the population)
 
 
-def _single(programs, det, arena, pose, steps, mode) -> tuple[float, int]:
-    done, rays, t0 = 0, 0, time.perf_counter()
+def load_programs(path: str | Path) -> list[Program]:
+    """Programs from a checkpoint.json (its population), a champion.json, or a text file of
+    S-expressions, one per line (blank lines and ``;`` comments skipped)."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        data = load_json(path)
+        kind = data.get("format") if isinstance(data, dict) else None
+        if kind == "khepera-s2r.checkpoint" and isinstance(data.get("population"), list):
+            texts = [(f"{path}[population][{i}]", t) for i, t in enumerate(data["population"])]
+        elif kind == "khepera-s2r.champion":
+            texts = [(f"{path}[program]", data.get("program"))]
+        else:
+            raise InputError(path, "expected a khepera-s2r checkpoint or champion file")
+    else:
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except OSError as e:
+            raise InputError(path, e.strerror or str(e)) from None
+        except UnicodeDecodeError:
+            raise InputError(path, "not UTF-8 text") from None
+        texts = [(f"{path} line {i}", t) for i, t in enumerate(lines, 1)
+                 if t.strip() and not t.lstrip().startswith(";")]
+    if not texts:
+        raise InputError(path, "holds no programs")
+    out = []
+    for where, text in texts:
+        if not isinstance(text, str):
+            raise InputError(where, "expected an S-expression string")
+        out.append(Program.parse(text, where))
+    return out
+
+
+# ---- the anchor: the plain PyBullet loop -------------------------------------------------------
+
+def plain_loop(programs, det, arena, pose, steps: int) -> float:
+    """Move steps per second of the loop a user writes first: per robot a PyBullet world with the
+    URDF, physics at 100 Hz (10 steps per 0.1 s control period), one ``rayTest`` per IR sensor,
+    light by the inverse-square law from the lamps, the program walked by the tree interpreter."""
+    pr = profile()
+    lamps = [(lp.x_m, lp.y_m, lp.intensity) for lp in arena.lamps if lp.on]
+    rng_m, z_wheel = pr.prox_range_m, pr.wheel_radius_m
+    done, t0 = 0, time.process_time()
+    for i, prog in enumerate(programs):
+        c = p.connect(p.DIRECT)
+        try:
+            build_bodies(arena, c)
+            p.setGravity(0, 0, -9.81, physicsClientId=c)
+            p.setTimeStep(0.01, physicsClientId=c)
+            plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c),
+                                      physicsClientId=c)
+            p.setCollisionFilterGroupMask(plane, -1, 4, ROBOT_GROUP, physicsClientId=c)
+            robot = p.loadURDF(str(urdf_path()), [pose[0], pose[1], z_wheel + 0.01],
+                               p.getQuaternionFromEuler([0, 0, math.radians(pose[2])]), physicsClientId=c)
+            joints = {p.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
+                      for j in range(p.getNumJoints(robot, physicsClientId=c))}
+            for link in [-1] + list(joints.values()):   # rays see the arena, not the robot
+                p.setCollisionFilterGroupMask(robot, link, ROBOT_GROUP, OBSTACLE_GROUP | 4, physicsClientId=c)
+            wheels = [joints["wheel_left"], joints["wheel_right"]]
+            irs = [joints[f"ir{k}"] for k in range(8)]
+            cursor, draws = Cursor(prog), np.random.default_rng(i)
+            for _ in range(steps):
+                prox, light = np.zeros(8, int), np.zeros(8, int)
+                for k, st in enumerate(p.getLinkStates(robot, irs, physicsClientId=c)):
+                    (x, y, z), yaw = st[4], p.getEulerFromQuaternion(st[5])[2]
+                    hit = p.rayTest([x, y, z], [x + rng_m * math.cos(yaw), y + rng_m * math.sin(yaw), z],
+                                    collisionFilterMask=OBSTACLE_GROUP, physicsClientId=c)[0]
+                    prox[k] = round(float(np.interp(hit[2] * rng_m, pr.prox_curve_m, pr.prox_curve_value)))
+                    e = 0.0
+                    for lx, ly, gain in lamps:
+                        d2 = (lx - x) ** 2 + (ly - y) ** 2
+                        cos_a = ((lx - x) * math.cos(yaw) + (ly - y) * math.sin(yaw)) / math.sqrt(d2 + 1e-12)
+                        if cos_a > 0.5:   # inside the 60-degree cone
+                            e += gain * pr.light_half_distance_m ** 2 * math.cos(1.5 * math.acos(cos_a)) / d2
+                    light[k] = round(pr.light_dark - (pr.light_dark - pr.light_bright) * e / (1 + e))
+                left, right = wheel_speeds(cursor.next_action(det.decide(prox, light)[1][0]), *draws.random(2))
+                speed = [v * pr.speed_unit_m_s / pr.wheel_radius_m for v in (left, right)]
+                p.setJointMotorControlArray(robot, wheels, p.VELOCITY_CONTROL, targetVelocities=speed,
+                                            forces=[0.05, 0.05], physicsClientId=c)
+                for _ in range(10):
+                    p.stepSimulation(physicsClientId=c)
+            done += steps
+        finally:
+            p.disconnect(c)
+    return done / (time.process_time() - t0)
+
+
+# ---- the simulator ------------------------------------------------------------------------------
+
+def _single(programs, det, arena, pose, steps, mode) -> float:
+    done, t0 = 0, time.process_time()
     for i, prog in enumerate(programs):
         seed = np.random.SeedSequence(i)
         robot = SimRobot(arena, tuple(pose), seed, mode=mode)
@@ -31,40 +133,145 @@ def _single(programs, det, arena, pose, steps, mode) -> tuple[float, int]:
             runner.step(robot)
             robot.wait(0.1)
         done += steps
-        rays += robot.world.sensors.rays_cast
         robot.close()
-    return done / (time.perf_counter() - t0), rays
+    return done / (time.process_time() - t0)
 
+
+def _batch(programs, n: int):
+    """n robots cycling through the programs, each with its own life seed."""
+    return [programs[i % len(programs)] for i in range(n)], [np.random.SeedSequence(i) for i in range(n)]
+
+
+def _batched(programs, det, arena, pose, steps, n, executor=None, workers=1) -> float:
+    """Steps per second: per CPU second of this process, or per wall second with a pool."""
+    clock = time.process_time if executor is None else time.perf_counter
+    progs, seeds = _batch(programs, n)
+    t0 = clock()
+    evaluate_population(progs, det, Life(arena, steps), pose, seeds, executor, workers)
+    return n * steps / (clock() - t0)
+
+
+def _pool(programs, det, arena, pose, steps, n, workers) -> float:
+    """Steps per second of the process pool on a batch; the pool is started (and its workers
+    have imported everything) before the clock starts."""
+    with local_pool(workers) as pool:
+        _batched(programs, det, arena, pose, 2, n, pool, workers)
+        return _batched(programs, det, arena, pose, steps, n, pool, workers)
+
+
+# ---- where the time goes ------------------------------------------------------------------------
+
+# (label, function, caller or None): time spent in ``function`` (called from ``caller``), minus the
+# rows listed after it that run inside it
+PROFILE_ROWS = [
+    ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "_cast"), ("sensors.py", "proximity")),
+    ("IR culling and sensor model", ("sensors.py", "proximity"), None),
+    ("light occlusion (its rays included)", ("sensors.py", "_occlude"), None),
+    ("light model", ("sensors.py", "irradiance"), None),
+    ("noise, quantizing, unchanged readings", ("world.py", "read"), None),
+    ("contacts (push-out)", ("world.py", "_resolve"), None),
+    ("motion, lamp hits", ("world.py", "advance"), None),
+    ("detectors (perceptrons)", ("perceptron.py", "masks"), None),
+    ("program stepping", ("program.py", "step"), None),
+    ("program stepping", ("program.py", "wheel_speeds_batch"), None),
+    ("wheel commands", ("world.py", "drive"), None),
+]
+NESTED = {"IR culling and sensor model": ["IR ray casts (PyBullet rayTestBatch)"],
+          "light model": ["light occlusion (its rays included)"],
+          "noise, quantizing, unchanged readings": ["IR culling and sensor model", "light model",
+                                                    "IR ray casts (PyBullet rayTestBatch)"],
+          "motion, lamp hits": ["contacts (push-out)"]}
+
+
+def profile_batch(programs, det, arena, pose, steps, n) -> list[tuple[str, float]]:
+    """Seconds per category for one batched evaluation under cProfile (CPU time)."""
+    progs, seeds = _batch(programs, n)
+    prof = cProfile.Profile(time.process_time)
+    prof.enable()
+    evaluate(progs, det, Life(arena, steps), pose, seeds)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+
+    def key(fn):
+        return [k for k in stats if k[0].endswith("/" + fn[0]) and k[2] == fn[1]]
+
+    inclusive: dict[str, float] = {}
+    for label, fn, caller in PROFILE_ROWS:
+        for k in key(fn):
+            callers = stats[k][4]
+            inclusive[label] = inclusive.get(label, 0.0) + sum(
+                v[3] for c, v in callers.items() if caller is None or c in key(caller))
+    total = sum(v[3] for k, v in stats.items() if k[2] == "evaluate")
+    rows = [(label, t - sum(inclusive[x] for x in NESTED.get(label, []))) for label, t in inclusive.items()]
+    rows.append(("Python around it (evaluate loop, the rest)", total - sum(t for _, t in rows)))
+    return rows
+
+
+# ---- the command ------------------------------------------------------------------------------
 
 def run_benchmark(args) -> dict:
     arena = load_arena("paper")
     det = load_detectors()
     root = np.random.SeedSequence(0)
-    programs = ramped_half_and_half(rng(root, 0), args.robots)
+    sizes = args.robots
+    if args.programs:
+        programs = load_programs(args.programs)
+        what = f"{len(programs)} programs from {args.programs}"
+    else:
+        programs = ramped_half_and_half(rng(root, 0), max(sizes))
+        what = "random programs (ramped half-and-half)"
     pose = start_pose(arena, child(root, 1))
-    n_single = 3
-    print(f"move steps per second, {args.steps} steps per robot, default sensor models with noise, "
-          f"{n_single} programs for the single robots, {args.robots} in the batch")
-    dyn, dyn_rays = _single(programs[:n_single], det, arena, pose, args.steps, "dynamic")
-    print(f"  dynamic, 1 robot, 100 Hz physics  {dyn:>10,.0f}")
-    kin, _ = _single(programs[:n_single], det, arena, pose, args.steps, "kinematic")
-    print(f"  kinematic, 1 robot                {kin:>10,.0f}")
-    seeds = [np.random.SeedSequence(i) for i in range(args.robots)]
-    t0 = time.perf_counter()
-    evaluate(programs, det, Life(arena, args.steps), pose, seeds)
-    batch = args.robots * args.steps / (time.perf_counter() - t0)
-    print(f"  kinematic, batch of {args.robots:<4} robots   {batch:>10,.0f}")
-    print(f"ratios: batch / dynamic {batch / dyn:.1f}x, batch / kinematic single {batch / kin:.1f}x, "
-          f"kinematic / dynamic single {kin / dyn:.1f}x")
-    out = {"dynamic_single": dyn, "kinematic_single": kin, "batch": batch}
+    steps = args.steps
+    print(f"robot move steps per CPU second of one process (per wall second for the pool and "
+          f"evolution), {steps} steps per robot, {what}, default sensor models with noise; "
+          f"the first {min(N_SINGLE, len(programs))} programs for the single robots")
+    single = programs[:N_SINGLE]
+    out = {"plain": plain_loop(single, det, arena, pose, steps)}
+
+    def row(name, value, note=""):
+        out[name] = value
+        print(f"  {name:<44} {value:>9,.0f}  {value / out['plain']:>6.1f}x{note}")
+
+    print(f"  {'':<44} {'steps/s':>9}  {'ratio':>7}")
+    row("plain PyBullet loop (anchor)", out["plain"])
+    row("dynamic mode, 1 robot", _single(single, det, arena, pose, steps, "dynamic"))
+    row("kinematic, 1 robot", _single(single, det, arena, pose, steps, "kinematic"))
+    for n in sizes:
+        row(f"kinematic, batch of {n}", _batched(programs, det, arena, pose, steps, n))
+    if args.workers > 1:
+        n = sizes[0]
+        one = out[f"kinematic, batch of {n}"]
+        row(f"kinematic, batch of {n}, {args.workers} workers",
+            _pool(programs, det, arena, pose, steps, n, args.workers))
+        print(f"  ({out[f'kinematic, batch of {n}, {args.workers} workers'] / one:.2f}x one worker)")
+    if len(sizes) > 1:
+        per = [1e6 / out[f"kinematic, batch of {n}"] for n in sizes]
+        print("  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(sizes, per)))
+    if args.profile:
+        n = sizes[0]
+        print(f"where a batched step's time goes (batch of {n}, {steps} steps, cProfile, CPU time):")
+        rows = profile_batch(programs, det, arena, pose, steps, n)
+        total = sum(t for _, t in rows)
+        for label, t in rows:
+            print(f"  {label:<44} {t / (n * steps) * 1e6:>6.2f} us/robot-step  {100 * t / total:>5.1f} %")
+        out["profile"] = dict(rows)
     if args.evolve:
-        from .evolve.run import run
-        with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
-            champ = run(Settings(), arena, det, Path(tmp) / "run", workers=args.workers, progress=True)
-            wall = time.perf_counter() - t0
-        steps = 100 * 100 * 2000
-        print(f"paper-scale evolution (100 x 100 x 2000 = {steps:,} move steps, {args.workers} workers): "
-              f"{wall:.0f} s wall, {steps / wall:,.0f} move steps/s, champion {champ['hits']} hits")
-        out["evolve_s"] = wall
+        out.update(_evolve(arena, det, args.workers, out["plain"]))
     return out
+
+
+def _evolve(arena, det, workers: int, plain: float) -> dict:
+    from .evolve.run import run
+    s = Settings()
+    steps = s.population * s.generations * s.steps
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        champ = run(s, arena, det, Path(tmp) / "run", workers=workers, progress=True)
+        wall = time.perf_counter() - t0
+    projected = steps / plain
+    print(f"paper-scale evolution ({s.population} x {s.generations} x {s.steps} = {steps:,} move steps, "
+          f"{workers} workers): {wall:.0f} s wall, {steps / wall:,.0f} move steps/s, champion "
+          f"{champ['hits']} hits")
+    print(f"  the plain loop would take {projected:,.0f} s ({projected / 3600:.1f} h): "
+          f"{projected / wall:.0f}x faster")
+    return {"evolve_s": wall, "evolve_vs_plain": projected / wall}

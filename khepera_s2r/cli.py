@@ -8,7 +8,7 @@ import json
 import os
 import sys
 
-from .errors import KheperaError
+from .errors import InputError, KheperaError
 
 
 def _json(obj) -> None:
@@ -67,7 +67,20 @@ def cmd_arena(args) -> None:
 
 def cmd_bench(args) -> None:
     from .bench import run_benchmark
+    if args.steps < 1 or args.workers < 1:
+        raise InputError("bench", "--steps and --workers must be at least 1")
     run_benchmark(args)
+
+
+def _counts(text: str) -> list[int]:
+    """``100`` or ``50,100,400``: positive robot counts."""
+    try:
+        counts = [int(v) for v in text.split(",")]
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive robot counts like 100 or 50,100,400, got {text!r}")
+    return counts
 
 
 # ---- evolution ---------------------------------------------------------------------------------
@@ -380,9 +393,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = add("bench", cmd_bench, "measure simulator and evolution speed (robot move steps per second)")
     sp.add_argument("--steps", type=int, default=1000, help="move steps per robot")
-    sp.add_argument("--robots", type=int, default=100, help="robots in the batched world")
+    sp.add_argument("--robots", type=_counts, default=[100], metavar="N[,N...]",
+                    help="robots in the batched world; several sizes give the scaling table")
+    sp.add_argument("--programs", metavar="FILE",
+                    help="time these programs (checkpoint.json, champion.json, or S-expressions one per line)")
+    sp.add_argument("--profile", action="store_true", help="where a batched step's time goes")
     sp.add_argument("--evolve", action="store_true", help="also time a paper-scale evolution (minutes)")
-    sp.add_argument("--workers", type=int, default=2, help="workers for --evolve")
+    sp.add_argument("--workers", type=int, default=2, help="workers for the pool row and --evolve")
     return ap
 
 

@@ -56,6 +56,7 @@ class Sensors:
         for j, i in enumerate(lit):
             if self.geo.lamp_circle[i] >= 0:
                 self.lamp_skip[j, len(self.interior.boxes) + self.geo.lamp_circle[i]] = True
+        self._shadow_grid(arena)
         self.ambient = arena.ambient
         pts = [li for li in arena.lights if li.kind == "point"]
         self.point_xyz = np.array([[li.x_m, li.y_m, li.z_m - profile.prox_height_m] for li in pts]).reshape(-1, 3)
@@ -168,14 +169,43 @@ class Sensors:
         half = self.p.light_cone_half_angle_rad
         return np.where(ang < half, np.cos(ang * (np.pi / 2) / half), 0.0)
 
+    def _shadow_grid(self, arena: Arena, cells: int = 128) -> None:
+        """Where in the arena a lamp can be hidden at all: per cell of a grid and lamp, whether
+        the line from some point of the cell to the lamp passes near an interior solid (tested
+        from the cell's centre with the margin grown by half the cell's diagonal)."""
+        self.shadow = None
+        if len(self.interior.boxes) + len(self.interior.circ) == 0 or len(self.lamp_xy) == 0:
+            return
+        h = max(arena.width_m, arena.height_m) / cells
+        gx, gy = int(np.ceil(arena.width_m / h)), int(np.ceil(arena.height_m / h))
+        cx, cy = np.meshgrid((np.arange(gx) + 0.5) * h, (np.arange(gy) + 0.5) * h, indexing="ij")
+        grid = self.interior.segment_may_hit(cx[..., None], cy[..., None], self.lamp_xy[:, 0],
+                                             self.lamp_xy[:, 1], self._occlusion_margin() + 0.7072 * h,
+                                             self.lamp_skip)
+        self.shadow, self.shadow_cell, self.shadow_shape = grid, h, (gx, gy)
+
+    def _occlusion_margin(self) -> float:
+        return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
+
     def _occlude(self, lit, sx, sy, cx, cy) -> None:
         """Zero the contributions (N, 8, L) of lamps hidden behind an interior solid, casting a
         ray only where the robot-lamp line passes near one."""
-        if len(self.interior.boxes) + len(self.interior.circ) == 0:
+        if self.shadow is None:
             return
-        maybe = self.interior.segment_may_hit(cx[:, None], cy[:, None], self.lamp_xy[:, 0],
-                                              self.lamp_xy[:, 1], self.p.radius_m + 1e-3, self.lamp_skip)
-        maybe |= not self.cull
+        n = len(cx)
+        maybe = np.ones((n, len(self.lamp_xy)), bool)
+        if self.cull:
+            rows = np.arange(n)
+            ix, iy = np.floor(cx / self.shadow_cell), np.floor(cy / self.shadow_cell)
+            gx, gy = self.shadow_shape
+            if ((ix >= 0) & (iy >= 0) & (ix < gx) & (iy < gy)).all():
+                rows = np.flatnonzero(self.shadow[ix.astype(np.intp), iy.astype(np.intp)].any(axis=1))
+                if rows.size == 0:
+                    return
+            maybe[:] = False
+            maybe[rows] = self.interior.segment_may_hit(cx[rows, None], cy[rows, None], self.lamp_xy[:, 0],
+                                                        self.lamp_xy[:, 1], self._occlusion_margin(),
+                                                        self.lamp_skip)
         ri, li = np.nonzero(maybe)
         if ri.size == 0:
             return
