@@ -161,8 +161,8 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> float:
 
 # ---- where the time goes ------------------------------------------------------------------------
 
-# (label, function, caller or None): time spent in ``function`` (called from ``caller``), minus the
-# rows listed after it that run inside it
+# (label, function, caller or None): time spent in ``function`` (called from ``caller``), minus
+# the time of the rows NESTED inside it
 PROFILE_ROWS = [
     ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "_cast"), ("sensors.py", "proximity")),
     ("IR culling and sensor model", ("sensors.py", "proximity"), None),
@@ -175,11 +175,12 @@ PROFILE_ROWS = [
     ("program stepping", ("program.py", "step"), None),
     ("program stepping", ("program.py", "wheel_speeds_batch"), None),
     ("wheel commands", ("world.py", "drive"), None),
+    ("set-up (world, compiling the programs)", ("world.py", "__init__"), None),
+    ("set-up (world, compiling the programs)", ("program.py", "__init__"), None),
 ]
 NESTED = {"IR culling and sensor model": ["IR ray casts (PyBullet rayTestBatch)"],
           "light model": ["light occlusion (its rays included)"],
-          "noise, quantizing, unchanged readings": ["IR culling and sensor model", "light model",
-                                                    "IR ray casts (PyBullet rayTestBatch)"],
+          "noise, quantizing, unchanged readings": ["IR culling and sensor model", "light model"],
           "motion, lamp hits": ["contacts (push-out)"]}
 
 

@@ -73,6 +73,7 @@ class Sensors:
         self.circ_x, self.circ_y = self.geo.circ[:, 0], self.geo.circ[:, 1]
         self.circ_reach2 = (self.geo.circ[:, 2] + CULL_MARGIN_ROUND_M) ** 2
         self.n_boxes = nb
+        self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
         self.rays_cast = 0   # running count, for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
@@ -109,24 +110,37 @@ class Sensors:
 
     def _may_hit(self, fx, fy, ux, uy, cx, cy) -> np.ndarray:
         """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
-        robots centred at (cx, cy): a conservative 2-D test, cheap next to a cast."""
-        rng_m, nb = self.p.prox_range_m, self.n_boxes
-        ux4, uy4 = ux[..., None], uy[..., None]
+        robots centred at (cx, cy): a conservative 2-D test, cheap next to a cast. Only the
+        solids within a ray's reach of a robot's centre are tested, usually one wall."""
+        nb = self.n_boxes
+        d, nx, ny = self.geo.signed_distance(cx, cy)                   # (K, M)
         hit = np.zeros(ux.shape, bool)
         if nb:
-            # A box lies beyond the tangent line at its point closest to the robot's centre
-            # (distance d, outward normal n): a ray can reach it only if it crosses that line.
-            d, nx, ny = self.geo.signed_distance(cx, cy)
-            bx, by = nx[:, None, None, :nb], ny[:, None, None, :nb]
-            ahead = ((fx - cx[:, None])[..., None, None] * bx + (fy - cy[:, None])[..., None, None] * by)
-            depth = np.maximum(-(ux4 * bx + uy4 * by) * rng_m, 0.0)
-            hit |= (depth + self.box_margin >= d[:, None, None, :nb] + ahead).any(axis=-1)
-        if len(self.circ_x):   # circles exactly: the ray's closest approach to the centre
-            wx, wy = (self.circ_x - fx[..., None])[:, :, None], (self.circ_y - fy[..., None])[:, :, None]
-            t = np.minimum(np.maximum(ux4 * wx + uy4 * wy, 0.0), rng_m)
+            k = np.arange(len(cx))
+            j = np.argmin(d[:, :nb], axis=1)                          # the nearest box, then
+            hit |= self._box_test(fx, fy, ux, uy, cx, cy, d[k, j], nx[k, j], ny[k, j], j)
+            other = np.flatnonzero((d[:, :nb] < self.reach_m + CULL_MARGIN_ROUND_M).sum(axis=1) > 1)
+            for jj in range(nb) if other.size else ():                # corners: every box near
+                o = other
+                hit[o] |= self._box_test(fx[o], fy[o], ux[o], uy[o], cx[o], cy[o], d[o, jj],
+                                         nx[o, jj], ny[o, jj], np.full(len(o), jj))
+        rows = np.flatnonzero((d[:, nb:] < self.reach_m + CULL_MARGIN_ROUND_M).any(axis=1))
+        if rows.size:   # circles exactly: the ray's closest approach to the centre
+            ux4, uy4 = ux[rows, :, :, None], uy[rows, :, :, None]
+            wx = (self.circ_x - fx[rows, :, None])[:, :, None]            # (R, 8, 1, C)
+            wy = (self.circ_y - fy[rows, :, None])[:, :, None]
+            t = np.minimum(np.maximum(ux4 * wx + uy4 * wy, 0.0), self.p.prox_range_m)
             ex, ey = wx - t * ux4, wy - t * uy4
-            hit |= (ex * ex + ey * ey <= self.circ_reach2).any(axis=-1)
+            hit[rows] |= (ex * ex + ey * ey <= self.circ_reach2).any(axis=-1)
         return hit
+
+    def _box_test(self, fx, fy, ux, uy, cx, cy, d, nx, ny, j) -> np.ndarray:
+        """Rays (K, 8, rays) that can reach box j (K,): a box lies beyond the tangent line at its
+        point closest to the robot's centre (distance d, outward normal n), so a ray reaches
+        it only if it crosses that line."""
+        ahead = (fx - cx[:, None]) * nx[:, None] + (fy - cy[:, None]) * ny[:, None]      # (K, 8)
+        depth = np.maximum(-(ux * nx[:, None, None] + uy * ny[:, None, None]) * self.p.prox_range_m, 0.0)
+        return depth + self.box_margin[j][:, None, None] >= (d[:, None] + ahead)[..., None]
 
     def _cast(self, fx, fy, tx, ty) -> np.ndarray:
         """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty)."""
