@@ -13,23 +13,23 @@ from ..errors import KheperaError
 from .fitness import Results, evaluate
 
 
-def _chunks(n: int, k: int) -> list[range]:
-    k = max(1, min(k, n))
-    return [range(n * i // k, n * (i + 1) // k) for i in range(k)]
-
-
 def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
                         workers: int = 1) -> Results:
-    """``evaluate`` over ``workers`` chunks, in this process when there is no executor."""
-    if executor is None or workers <= 1:
-        return evaluate(programs, detectors, life, np.broadcast_to(pose, (len(programs), 3)), seeds)
-    poses = np.broadcast_to(np.asarray(pose, float), (len(programs), 3))
-    parts = _chunks(len(programs), workers)
-    futures = [executor.submit(evaluate, [programs[i] for i in r], detectors, life, poses[r.start:r.stop],
-                               [seeds[i] for i in r]) for r in parts]
-    res = [f.result() for f in futures]
-    return Results(np.concatenate([r.hits for r in res]), np.concatenate([r.collisions for r in res]),
-                   np.concatenate([r.fitness for r in res]))
+    """``evaluate`` over ``workers`` parts, in this process when there is no executor. The parts
+    interleave the robots (robot i goes to part i mod k), so that the robots that cost more
+    (those near walls and lamp posts, often copies of one parent) are spread evenly."""
+    n = len(programs)
+    poses = np.broadcast_to(np.asarray(pose, float), (n, 3))
+    if executor is None or workers <= 1 or n < 2:
+        return evaluate(programs, detectors, life, poses, seeds)
+    k = min(workers, n)
+    futures = [executor.submit(evaluate, programs[i::k], detectors, life, poses[i::k], seeds[i::k])
+               for i in range(k)]
+    out = Results(np.zeros(n, int), np.zeros(n, int), np.zeros(n))
+    for i, f in enumerate(futures):
+        r = f.result()
+        out.hits[i::k], out.collisions[i::k], out.fitness[i::k] = r.hits, r.collisions, r.fitness
+    return out
 
 
 def local_pool(workers: int) -> cf.Executor:

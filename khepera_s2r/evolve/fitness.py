@@ -5,6 +5,7 @@ the two together)."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,32 +41,45 @@ class Results:
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses
 
 
+_local = threading.local()   # worlds kept between calls, per thread (Dask may run several)
+
+
+def _world(arena: Arena, n: int, noise: bool) -> World:
+    """A world for n robots in this arena, kept between calls: a worker evaluates generation
+    after generation in the same arena, and each new world costs a PyBullet connection and its
+    bodies. ``reset`` starts every life afresh."""
+    worlds = _local.__dict__.setdefault("worlds", {})
+    key = (arena, n, noise)
+    if key not in worlds:
+        while len(worlds) >= 4:
+            worlds.pop(next(iter(worlds))).close()
+        worlds[key] = World(arena, n, noise=noise)
+    return worlds[key]
+
+
 def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: np.ndarray,
              seeds: list[np.random.SeedSequence], record: tuple[int, ...] = ()) -> Results:
     """Live one life per program, all in lockstep in one world. ``poses`` (N, 3) or one pose for
     all; ``seeds`` the life seed of each; ``record`` the indices whose paths to keep."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(poses, float), (n, 3))
-    world = World(life.arena, n, noise=life.noise)
-    try:
-        world.reset(poses, seeds)
-        batch = CompiledBatch(programs)
-        moves = NoiseBank([child(s, CONTROL) for s in seeds], 2)
-        states = batch.start()
-        rec = list(record)
-        paths = np.empty((len(rec), life.steps + 1, 3))
+    world = _world(life.arena, n, life.noise)
+    world.reset(poses, seeds)
+    batch = CompiledBatch(programs)
+    moves = NoiseBank([child(s, CONTROL) for s in seeds], 2)
+    states = batch.start()
+    rec = list(record)
+    paths = np.empty((len(rec), life.steps + 1, 3))
+    if rec:
+        paths[:, 0] = world.poses()[rec]
+    for t in range(life.steps):
+        prox, light = world.read()
+        states, codes = batch.step(states, detectors.masks(prox, light))
+        speeds = wheel_speeds_batch(codes, moves.next())
+        world.drive(speeds[:, 0], speeds[:, 1])
+        world.advance(life.period_s)
         if rec:
-            paths[:, 0] = world.poses()[rec]
-        for t in range(life.steps):
-            prox, light = world.read()
-            states, codes = batch.step(states, detectors.masks(prox, light))
-            speeds = wheel_speeds_batch(codes, moves.next())
-            world.drive(speeds[:, 0], speeds[:, 1])
-            world.advance(life.period_s)
-            if rec:
-                paths[:, t + 1] = world.poses()[rec]
-        return Results(world.hits.copy(), world.collisions.copy(),
-                       fitness(world.collisions, world.hits, life.steps),
-                       {i: paths[k] for k, i in enumerate(rec)})
-    finally:
-        world.close()
+            paths[:, t + 1] = world.poses()[rec]
+    return Results(world.hits.copy(), world.collisions.copy(),
+                   fitness(world.collisions, world.hits, life.steps),
+                   {i: paths[k] for k, i in enumerate(rec)})
