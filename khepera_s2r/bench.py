@@ -239,8 +239,9 @@ def run_benchmark(args) -> dict:
     row("kinematic, 1 robot", _single(single, det, arena, pose, steps, "kinematic"))
     for n in sizes:
         row(f"kinematic, batch of {n}", _batched(programs, det, arena, pose, steps, n))
+    ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
     if args.workers > 1:
-        n = sizes[0]
+        n = ref
         one = out[f"kinematic, batch of {n}"]
         row(f"kinematic, batch of {n}, {args.workers} workers",
             _pool(programs, det, arena, pose, steps, n, args.workers))
@@ -249,7 +250,7 @@ def run_benchmark(args) -> dict:
         per = [1e6 / out[f"kinematic, batch of {n}"] for n in sizes]
         print("  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(sizes, per)))
     if args.profile:
-        n = sizes[0]
+        n = ref
         print(f"where a batched step's time goes (batch of {n}, {steps} steps, cProfile, CPU time):")
         rows = profile_batch(programs, det, arena, pose, steps, n)
         total = sum(t for _, t in rows)
