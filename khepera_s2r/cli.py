@@ -175,12 +175,14 @@ def cmd_fake_robot(args) -> None:
     from .hardware.fake_link import FakeSettings, LineFaults, PtyFakeRobot
     from .sim.world import parse_pose
 
-    faults = LineFaults(drop=args.drop, corrupt=args.corrupt, latency_s=args.latency,
+    faults = LineFaults(drop=args.drop, corrupt=args.corrupt, direction=args.fault_direction,
+                        latency_s=args.latency,
                         stall_at_s=args.stall_at, stall_for_s=args.stall_for,
                         disconnect_at_s=args.disconnect_at)
     settings = FakeSettings(arena=args.arena, pose=parse_pose(args.pose), seed=args.seed,
                             lamps=None if args.lamps is None else args.lamps == "on",
-                            noise=not args.no_noise, faults=faults)
+                            noise=not args.no_noise, faults=faults, baud=args.baud,
+                            line_time=args.line_time == "on")
     with PtyFakeRobot(settings) as bot:
         # A signal only asks the loop to stop: the fake shuts down cleanly and the exit code is 0.
         previous = {sig: signal.signal(sig, lambda *_: bot.request_stop())
@@ -213,7 +215,7 @@ def cmd_deploy(args) -> None:
     meta = {"perceptrons": str(args.perceptrons or "calibration/default.json"),
             "calibration": str(args.calibration or ""), "arena": args.arena}
     res = deploy(prog, det, args.port, args.baud, args.seconds, args.period, log, meta,
-                 load_arena(args.arena), args.seed)
+                 load_arena(args.arena), args.seed, keep_period=args.keep_period)
     link = res["link"]
     print(f"deploy {res['end']}: {res['steps']} steps, {res['overruns']} period overruns, "
           f"{link['round_trips']} round trips, {link['retries']} retries; log: {res['log']}")
@@ -330,10 +332,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="seeds sensor, motor and line-fault noise")
     sp.add_argument("--lamps", choices=("on", "off"), help="switch every lamp (default: as the arena says)")
     sp.add_argument("--no-noise", action="store_true", help="noise-free sensors and motors")
+    sp.add_argument("--baud", type=int, help="the robot's baud rate (default from hardware/khepera.toml)")
+    sp.add_argument("--line-time", choices=("on", "off"), default="on",
+                    help="on: each byte takes its time at the baud rate, both ways, as on a cable; "
+                    "off: answer at memory speed")
     sp.add_argument("--drop", type=float, default=0.0, metavar="P",
-                    help="probability that each robot-to-host byte is lost")
+                    help="probability that each byte is lost (see --fault-direction)")
     sp.add_argument("--corrupt", type=float, default=0.0, metavar="P",
-                    help="probability that each robot-to-host byte turns into another")
+                    help="probability that each byte turns into another (see --fault-direction)")
+    sp.add_argument("--fault-direction", choices=("in", "out", "both"), default="in",
+                    help="which bytes --drop and --corrupt hit: in (robot to host, the default), "
+                    "out (host to robot) or both")
     sp.add_argument("--latency", type=float, default=0.0, metavar="S", help="seconds added before each reply")
     sp.add_argument("--stall-at", type=float, metavar="T",
                     help="the line goes dead T s after start (commands and replies lost) ...")
@@ -348,7 +357,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--perceptrons")
     sp.add_argument("--calibration", help="a room calibration file (refit thresholds)")
     sp.add_argument("--seconds", type=float, default=60.0)
-    sp.add_argument("--period", type=float, default=0.1, help="control period in seconds")
+    sp.add_argument("--period", type=float, default=0.1, help="control period in seconds; "
+                    "lengthened if the line cannot hold a step at this baud (said at start)")
+    sp.add_argument("--keep-period", action="store_true",
+                    help="refuse, naming the fix, rather than lengthen the period")
     sp.add_argument("--arena", default="paper", help="the arena the robot is in (log scene, lamp distances)")
     sp.add_argument("--seed", type=int, default=0, help="the controller's random moves")
     sp.add_argument("--log", help="MCAP file (default logs/deploy-<time>.mcap in the clone)")

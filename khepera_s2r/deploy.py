@@ -25,6 +25,7 @@ from .control.runner import Runner
 from .calibration import LABELS
 from .errors import InputError, KheperaError, LinkError, PortLost
 from .hardware.fake_robot import TRACKER_TURRET, tracker_check
+from .hardware.linetime import plan_step
 from .hardware.serial_robot import SerialRobot
 from .logbook import LogWriter
 from .robot import Odometry, profile
@@ -54,7 +55,8 @@ def _link(robot: SerialRobot) -> dict:
     return {"round_trips": s.round_trips, "retries": s.retries,
             "errors": sum(s.errors.values()) + s.failures,
             "latency_ms_p50": nan(s.latency_p50_ms), "latency_ms_p95": nan(s.latency_p95_ms),
-            "latency_ms_max": nan(s.latency_max_ms)}
+            "latency_ms_max": nan(s.latency_max_ms), "speed_checks": s.speed_checks,
+            "repairs": s.repairs, "line_use": s.line_use}
 
 
 class Truth:
@@ -103,16 +105,21 @@ class Truth:
 
 def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, seconds: float,
            period_s: float, log_path: str | Path, metadata: dict, arena, seed: int = 0,
-           link_timeout_s: float = 5.0, echo=print) -> dict:
+           link_timeout_s: float = 5.0, echo=print, keep_period: bool = False) -> dict:
     """Run ``program`` on the robot at ``port`` for ``seconds``; ``arena`` is the one the robot
     is in (for the log's scene and, with ground truth, lamp distances). ``seed`` is the life
     seed: given the fake robot's seed too, the controller's random moves are those ``simulate``
-    draws with that seed. Step times are those of the sensor reads."""
+    draws with that seed. Step times are those of the sensor reads. The period is planned for the
+    line first (``linetime.plan_step``): it may be lengthened, or with ``keep_period`` refused."""
     pr = profile()
+    plan = plan_step(period_s, pr.baud if baud is None else baud, seconds, keep_period)
+    echo(plan.describe())
+    period_s = plan.period_s
     robot = SerialRobot(port, baud)
     truth = Truth(robot, arena)
     meta = {"program": str(program), "port": port, "baud": robot.baud, "period_s": period_s,
-            "seconds": seconds, "seed": seed, "truth": "simulated robot" if truth else "none"} | metadata
+            "seconds": seconds, "seed": seed, "truth": "simulated robot" if truth else "none",
+            "link_plan": plan.as_dict()} | metadata
     try:
         log = LogWriter(log_path, "deploy", meta)
     except KheperaError:
@@ -154,8 +161,13 @@ def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, 
                         continue
                     last_ok = time.monotonic()
                     t = rec.t_ns - t0
-                    enc = look("encoders", t, robot.encoders)
-                    odom = odo.update(enc[0] * pr.pulse_m, enc[1] * pr.pulse_m) if enc else None
+                    if plan.check_at(steps):
+                        look("speed check", t, robot.check_speed)
+                    if plan.encoders_at(steps):
+                        enc = look("encoders", t, robot.encoders)
+                        odom = odo.update(enc[0] * pr.pulse_m, enc[1] * pr.pulse_m) if enc else None
+                    else:  # the plan skips the encoders this step: the estimate stands
+                        odom = odo.pose
                     seen = look("tracker", t, truth.sample) if truth else None
                     pose, collided, hit = seen or (None, False, -1)
                     dist = nearest_lamp_m(arena, pose)
@@ -170,7 +182,8 @@ def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, 
                         overruns += 1
                         if overruns in (1, 10, 100) or overruns % 1000 == 0:
                             text = (f"control period overrun by {late * 1e3:.0f} ms ({overruns} so far): "
-                                    f"the link at {robot.baud} baud cannot keep {period_s} s")
+                                    f"the link at {robot.baud} baud did not keep {period_s} s "
+                                    "(retries, slow replies: what the plan could not foresee)")
                             log.write_event(now_ns(), "WARNING", text)
                             echo(f"warning: {text}")
                     deadline = _pace(deadline, period_s)

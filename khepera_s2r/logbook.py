@@ -17,7 +17,9 @@ time has advanced by ``flush_interval_s`` (0.5 s; for a deploy log time is wall 
 process loses at most the last half second. The reader walks the records in order and stops at the
 first torn or corrupt one, so it recovers every complete chunk of a file that has no summary.
 
-Step field ``link`` carries the serial driver's running totals since the run started.
+Step field ``link`` carries the serial driver's running totals since the run started, with
+``repairs`` (speed commands re-sent after a wrong read-back) and ``line_use`` (the line's
+utilisation, 0..1).
 """
 
 from __future__ import annotations
@@ -106,7 +108,8 @@ _ENTITY = _obj("foxglove.SceneEntity", timestamp=_TIME, frame_id=_STR, id=_STR, 
 _DELETION = _obj("foxglove.SceneEntityDeletion", timestamp=_TIME, type=_INT, id=_STR)
 _POSE2D = _null(_obj(x_m=_NUM, y_m=_NUM, heading_deg=_NUM))
 _LINK = _null(_obj(round_trips=_INT, retries=_INT, errors=_INT, latency_ms_p50=_NUM,
-                   latency_ms_p95=_NUM, latency_ms_max=_NUM))
+                   latency_ms_p95=_NUM, latency_ms_max=_NUM, speed_checks=_INT, repairs=_INT,
+                   line_use=_NUM))
 _EIGHT_INTS, _EIGHT_NUMS = _arr(_INT, 8), _arr(_NUM, 8)
 
 SCHEMAS: dict[str, dict] = {

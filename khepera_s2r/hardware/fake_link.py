@@ -1,10 +1,18 @@
-"""The fake robot's transports, each serving a ``FakeKhepera`` in real time with the faults of a
-real cable injected on the way back:
+"""The fake robot's transports, each serving a ``FakeKhepera`` in real time with the timing and the
+faults of a real cable:
 
-- ``LineFaults``: byte drop and corruption, added latency, a stall and a disconnect, seeded.
+- Line time: each byte takes its character time at the baud and the profile's framing (8N2: 11
+  bits, 1.15 ms at 9600 baud), in both directions as a UART's, so a command is answered once its
+  line end has arrived and a reply reaches the host one character at a time. ``line_time=False``
+  (``--line-time off``, ``line-time=off``) answers at memory speed, for tests that do not care.
+  The simulated tracker (``T,254``) stands in for an overhead camera, which has its own channel:
+  its bytes take no line time.
+- ``LineFaults``: byte drop and corruption (robot-to-host, host-to-robot or both), added latency,
+  a stall and a disconnect, seeded.
 - ``PtyFakeRobot``: the fake on a pseudo-terminal (``khepera-s2r fake-robot`` serves one).
 - ``khepera-sim://?arena=paper&seed=0&pose=0.5,0.5,0&lamps=on&drop=0.01``: the same fake in-process
-  through ``serial.serial_for_url``; the port's ``.fake`` is its ``FakeKhepera``. Importing
+  through ``serial.serial_for_url``; the port's ``.fake`` is its ``FakeKhepera``. Its line runs at
+  the ``baud`` key, else at the baud the port was opened with. Importing
   ``khepera_s2r.hardware`` registers the scheme, so ``SerialRobot("khepera-sim://...")`` just works.
 
 Time: simulated time is the wall-clock time since the fake started, rounded down to a tick. The
@@ -33,32 +41,41 @@ from serial.serialutil import Timeout, to_bytes
 
 from ..errors import InputError
 from ..seeding import LINK, as_seed, rng
-from .fake_robot import BANNER, FakeKhepera
+from ..robot import profile
+from .fake_robot import BANNER, TRACKER_TURRET, FakeKhepera
+from .linetime import char_time_s
 from .protocol import MAX_LINE
 
 URL_SCHEME = "khepera-sim"
 MAX_PENDING = 4096     # bytes held for a host that stops reading; beyond, a UART FIFO overflows
 MAX_WAIT_S = 0.05      # the serving loop looks at its stop flag at least this often
+CHUNK_S = 0.004        # bytes on the line are handed over at least this often (and at line ends)
 
 STOPPED, DISCONNECTED, HUNG_UP = "stopped", "disconnected", "hung up"
+TRACKER_QUERY = b"T,%d" % TRACKER_TURRET   # the overhead tracker's bytes take no line time
 
 
 # --- faults ------------------------------------------------------------------------------------
 
 # LineFaults' fields as the fake-robot flags and the URL keys spell them.
-FAULT_KEYS = {"drop": "drop", "corrupt": "corrupt", "latency_s": "latency", "stall_at_s": "stall-at",
-              "stall_for_s": "stall-for", "disconnect_at_s": "disconnect-at"}
+FAULT_KEYS = {"drop": "drop", "corrupt": "corrupt", "direction": "fault-direction",
+              "latency_s": "latency", "stall_at_s": "stall-at", "stall_for_s": "stall-for",
+              "disconnect_at_s": "disconnect-at"}
+# Which bytes drop and corrupt hit, as the host sees them: what it reads, what it sends, both.
+DIRECTIONS = ("in", "out", "both")
 
 
 @dataclass(frozen=True)
 class LineFaults:
-    """What goes wrong on the robot-to-host line. Times are seconds since the fake started.
-    ``drop``: probability each byte is lost; ``corrupt``: probability each byte turns into another;
+    """What goes wrong on the line. Times are seconds since the fake started. ``drop``:
+    probability each byte is lost; ``corrupt``: probability each byte turns into another;
+    ``direction``: on which bytes (``in`` robot-to-host, ``out`` host-to-robot, ``both``);
     ``latency_s``: added before each reply; ``stall_at_s``/``stall_for_s``: the line is dead
     for a while (commands and replies lost); ``disconnect_at_s``: the device vanishes."""
 
     drop: float = 0.0
     corrupt: float = 0.0
+    direction: str = "in"
     latency_s: float = 0.0
     stall_at_s: float | None = None
     stall_for_s: float | None = None
@@ -71,12 +88,22 @@ class LineFaults:
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise bad(name, f"must be a probability in 0..1, got {v!r}")
+        if self.direction not in DIRECTIONS:
+            raise bad("direction", f"must be one of {', '.join(DIRECTIONS)}, got {self.direction!r}")
         for name in ("latency_s", "stall_at_s", "stall_for_s", "disconnect_at_s"):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise bad(name, f"must be seconds >= 0, got {v!r}")
         if (self.stall_at_s is None) != (self.stall_for_s is None):
             raise bad("stall_at_s", "a stall needs both its start and its duration")
+
+    @property
+    def on_replies(self) -> bool:
+        return self.direction != "out"
+
+    @property
+    def on_commands(self) -> bool:
+        return self.direction != "in"
 
     def stalled(self, t_s: float) -> bool:
         return self.stall_at_s is not None and self.stall_at_s <= t_s < self.stall_at_s + self.stall_for_s
@@ -103,12 +130,20 @@ class FakeSettings:
     mode: str = "kinematic"
     banner: bool = True
     faults: LineFaults = field(default_factory=LineFaults)
+    baud: int | None = None   # None: the profile's (a khepera-sim:// port: the port's)
+    line_time: bool = True
+
+    def __post_init__(self):
+        b = self.baud
+        if b is not None and (isinstance(b, bool) or not isinstance(b, int) or b < 300):
+            raise InputError("fake robot", f"must be an integer >= 300, got {b!r}", "baud")
 
     @classmethod
     def from_url(cls, url: str) -> FakeSettings:
         """``khepera-sim://?key=value&...``: the keys are the ``fake-robot`` flags (``arena``,
-        ``pose``, ``seed``, ``lamps``, ``drop``, ``corrupt``, ``latency``, ``stall-at``, ``stall-for``,
-        ``disconnect-at``) plus ``noise``, ``mode`` and ``banner``; on/off for the switches."""
+        ``pose``, ``seed``, ``lamps``, ``baud``, ``line-time``, ``drop``, ``corrupt``,
+        ``fault-direction``, ``latency``, ``stall-at``, ``stall-for``, ``disconnect-at``) plus
+        ``noise``, ``mode`` and ``banner``; on/off for the switches."""
         from ..sim.world import parse_pose
 
         parts = urlsplit(url)
@@ -146,9 +181,13 @@ class FakeSettings:
             s["seed"] = number("seed", int, "an integer")
         if "mode" in opts:
             s["mode"] = opts.pop("mode")
-        for key in ("lamps", "noise", "banner"):
+        if "baud" in opts:
+            s["baud"] = number("baud", int, "an integer")
+        for key in ("lamps", "noise", "banner", "line-time"):
             if key in opts:
-                s[key] = switch(key)
+                s[key.replace("-", "_")] = switch(key)
+        if "fault-direction" in opts:
+            faults["direction"] = opts.pop("fault-direction")
         for name, key in FAULT_KEYS.items():
             if key in opts:
                 faults[name] = number(key)
@@ -188,12 +227,15 @@ class _Lines:
 
 class _Wire:
     """Serves one file descriptor (a pty master, a socket) in real time until stopped, the fault
-    plan disconnects, or the other end goes away."""
+    plan disconnects, or the other end goes away. ``char_s`` is one character's line time (0: none);
+    the host-to-robot and robot-to-host lines each carry one character at a time."""
 
     def __init__(self, fake: FakeKhepera, settings: FakeSettings):
         self.fake, self.faults = fake, settings.faults
-        self._gen = rng(as_seed(settings.seed), LINK)
+        self._gen = rng(as_seed(settings.seed), LINK)          # robot-to-host faults
+        self._gen_out = rng(as_seed(settings.seed), LINK, 1)   # host-to-robot faults
         self._banner = BANNER if settings.banner else b""
+        self.char_s = char_time_s(settings.baud or profile().baud) if settings.line_time else 0.0
         self.stop = threading.Event()
 
     def boot(self, fd: int) -> None:
@@ -202,22 +244,64 @@ class _Wire:
         if self._banner:
             os.write(fd, self.faults.garble(self._banner, self._gen))
 
+    def _arrivals(self, data: bytes, now: float, rx: deque, free_at: float) -> float:
+        """Queue the host's bytes at the times their last bit reaches the robot; the line is
+        busy until the returned time. Bytes of a tracker query take none."""
+        f, c = self.faults, self.char_s
+        for part in re.split(rb"(?<=\n)", data):
+            if not part:
+                continue
+            if part.rstrip(b"\r\n") == TRACKER_QUERY or not c:
+                due = np.full(len(part), now)
+            else:
+                free_at = max(free_at, now)
+                due = free_at + c * np.arange(1, len(part) + 1)
+                free_at = float(due[-1])
+            keep = [(t, b) for t, b in zip(due.tolist(), part) if not f.stalled(t)]
+            if keep and f.on_commands:
+                kept = bytes(b for _, b in keep)
+                a = np.frombuffer(kept, np.uint8).copy()  # garble byte by byte, keeping times
+                u = self._gen_out.random((2, a.size))
+                hit = u[1] < f.corrupt
+                a[hit] ^= self._gen_out.integers(1, 256, int(hit.sum()), dtype=np.uint8)
+                keep = [(t, int(b)) for (t, _), b, lost in zip(keep, a, u[0] < f.drop) if not lost]
+            rx.extend(keep)
+        return free_at
+
     def run(self, fd: int) -> str:
         f, fake = self.faults, self.fake
         os.set_blocking(fd, False)
         t0 = time.monotonic()
         lines = _Lines()
-        out: deque[tuple[float, bytes]] = deque()  # replies with the time they are due
+        rx: deque[tuple[float, int]] = deque()   # host bytes with the time they arrive
+        out: deque[tuple[float, bytes, bool]] = deque()  # replies: when due, paced or not
+        tx: deque[tuple[float, int]] = deque()   # reply bytes with the time they reach the host
+        rx_free = tx_free = 0.0                  # when each line is next idle
         pending = bytearray()
         while not self.stop.is_set():
             now = time.monotonic() - t0
             if f.disconnect_at_s is not None and now >= f.disconnect_at_s:
                 return DISCONNECTED
             fake.advance_to(now)
+            while rx and rx[0][0] <= now:
+                due, b = rx.popleft()
+                for line in lines.feed(bytes((b,))):
+                    out.append((due + f.latency_s, fake.handle(line),
+                                line != TRACKER_QUERY))
             while out and out[0][0] <= now:
-                due, reply = out.popleft()
-                if not f.stalled(due):
-                    pending += f.garble(reply, self._gen)
+                due, reply, paced = out.popleft()
+                if f.stalled(due):
+                    continue
+                if f.on_replies:
+                    reply = f.garble(reply, self._gen)
+                if paced and self.char_s and reply:
+                    ends = max(tx_free, due) + self.char_s * np.arange(1, len(reply) + 1)
+                    tx_free = float(ends[-1])
+                    tx.extend(zip(ends.tolist(), reply))
+                else:  # after whatever is still on the line
+                    tx.extend((max(due, tx[-1][0] if tx else due), b) for b in reply)
+            while tx and tx[0][0] <= now:
+                pending.append(tx.popleft()[1])
             if pending:
                 try:
                     del pending[:os.write(fd, pending)]
@@ -226,8 +310,8 @@ class _Wire:
                 except OSError:
                     return HUNG_UP
                 del pending[:-MAX_PENDING]
-            wake = min(fake.next_tick_s, out[0][0] if out else math.inf,
-                       math.inf if f.disconnect_at_s is None else f.disconnect_at_s)
+            wake = min(fake.next_tick_s, out[0][0] if out else math.inf, _chunk_due(rx),
+                       _chunk_due(tx), math.inf if f.disconnect_at_s is None else f.disconnect_at_s)
             ready, _, _ = select.select([fd], [fd] if pending else [], [],
                                         min(max(wake - now, 0.0), MAX_WAIT_S))
             if not ready:
@@ -240,13 +324,20 @@ class _Wire:
                 return HUNG_UP
             if not data:
                 return HUNG_UP
-            now = time.monotonic() - t0
-            if f.stalled(now):
-                continue  # the line is dead: these bytes never arrive
-            fake.advance_to(now)
-            for line in lines.feed(data):
-                out.append((now + f.latency_s, fake.handle(line)))
+            rx_free = self._arrivals(data, time.monotonic() - t0, rx, rx_free)
         return STOPPED
+
+
+def _chunk_due(q: deque) -> float:
+    """When to next move bytes off the line: at a line end, or after ``CHUNK_S`` of bytes (as a
+    USB serial adapter hands them over), not at every byte."""
+    if not q:
+        return math.inf
+    first = q[0][0]
+    for t, b in q:
+        if b == 10 or t >= first + CHUNK_S:
+            return t
+    return q[-1][0]
 
 
 class PtyFakeRobot:
@@ -306,8 +397,8 @@ class PtyFakeRobot:
 
 class KheperaSimSerial(SerialBase):
     """A pyserial port whose other end is a fake robot served by a thread over a socket pair.
-    Settings come from the URL (``FakeSettings.from_url``); baud and framing are accepted and
-    ignored. A disconnect makes every read and write raise ``SerialException``."""
+    Settings come from the URL (``FakeSettings.from_url``); without a ``baud`` key the line runs
+    at the port's baud rate (framing is the profile's). A disconnect makes every read and write raise ``SerialException``."""
 
     def __init__(self, *args, **kwargs):
         self.fake: FakeKhepera | None = None
@@ -323,7 +414,7 @@ class KheperaSimSerial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         if self.is_open:
             raise SerialException("Port is already open.")
-        settings = FakeSettings.from_url(self.portstr)
+        self._settings = settings = FakeSettings.from_url(self.portstr)
         self.fake = make_fake(settings)
         self._wire = _Wire(self.fake, settings)
         self._sock, robot_end = socket.socketpair()
@@ -342,6 +433,9 @@ class KheperaSimSerial(SerialBase):
     def _reconfigure_port(self) -> None:
         if self._sock is not None:
             self._sock.settimeout(self._write_timeout)
+        s = self._settings if self._wire is not None else None
+        if s is not None and s.line_time and s.baud is None:
+            self._wire.char_s = char_time_s(self._baudrate)  # the robot's jumper matches the host
 
     def close(self) -> None:
         self.is_open = False

@@ -22,6 +22,7 @@ import serial
 from ..errors import InputError, LinkError, PortLost
 from ..robot import Frame, profile
 from . import protocol
+from .linetime import char_time_s
 
 LATENCY_WINDOW = 1000   # round trips the latency percentiles are taken over
 from .protocol import ProtocolError
@@ -33,7 +34,11 @@ class LinkStats:
     ``failures`` commands given up (each raised ``LinkError``); ``errors`` counts bad or missing
     replies by ``ProtocolError.kind``, plus ``stale`` (unasked-for bytes found before a command)
     and ``write_timeout``. Latencies are of answered round trips (write to end of reply), in ms:
-    the percentiles over the latest ``LATENCY_WINDOW``, the maximum over the whole run."""
+    the percentiles over the latest ``LATENCY_WINDOW``, the maximum over the whole run.
+    ``speed_checks`` counts read-backs of the commanded speed (E), ``repairs`` the D commands
+    re-sent because the robot read back another speed. ``line_use`` is the line's utilisation
+    since the first command: the characters sent and received, at the baud's character time,
+    over the time elapsed (the protocol talks one way at a time, so 1.0 is a line never idle)."""
 
     round_trips: int = 0
     retries: int = 0
@@ -42,6 +47,11 @@ class LinkStats:
     latency_p50_ms: float = float("nan")
     latency_p95_ms: float = float("nan")
     latency_max_ms: float = float("nan")
+    bytes_sent: int = 0
+    bytes_received: int = 0
+    line_use: float = 0.0
+    speed_checks: int = 0
+    repairs: int = 0
 
 
 def _one_line(e: BaseException) -> str:
@@ -84,6 +94,9 @@ class SerialRobot:
         except (serial.SerialException, ValueError, OSError) as e:
             raise LinkError(f"cannot open serial port {port}: {_open_failure(e)}") from None
         self._round_trips = self._retries = self._failures = 0
+        self._sent = self._received = self._checks = self._repairs = 0
+        self._first_write: int | None = None   # monotonic ns of the first command
+        self._commanded: tuple[int, int] | None = None   # the last D sent
         self._errors: Counter[str] = Counter()
         # percentiles over the latest round trips, so stats stay cheap over a long run
         self._latency_ns: deque[int] = deque(maxlen=LATENCY_WINDOW)
@@ -100,7 +113,22 @@ class SerialRobot:
 
     def drive(self, left: int, right: int) -> None:
         """Wheel speeds in robot units (pulses / 10 ms), each within the profile's speed cap."""
+        self._commanded = (int(left), int(right))
         self.command("D", left, right)
+
+    def check_speed(self) -> bool:
+        """Read the wheel speeds back (E) and re-send the last D if they are not what it asked
+        (a command garbled on its way to the robot still parses); True if it re-sent. On a real
+        robot E is the measured speed: one still ramping up also reads as a mismatch, and costs
+        one harmless re-send."""
+        if self._commanded is None:
+            return False
+        self._checks += 1
+        if self.speeds() == self._commanded:
+            return False
+        self._repairs += 1
+        self.drive(*self._commanded)
+        return True
 
     def wait(self, seconds: float) -> None:
         if not seconds >= 0:
@@ -145,8 +173,14 @@ class SerialRobot:
             top = self._latency_max_ns / 1e6
         else:
             p50 = p95 = top = float("nan")
+        use = 0.0
+        if self._first_write is not None:
+            elapsed = (time.monotonic_ns() - self._first_write) / 1e9
+            busy = (self._sent + self._received) * char_time_s(self.baud)
+            use = round(busy / elapsed, 4) if elapsed > 0 else 0.0
         return LinkStats(self._round_trips, self._retries, self._failures, dict(self._errors),
-                         float(p50), float(p95), float(top))
+                         float(p50), float(p95), float(top), self._sent, self._received, use,
+                         self._checks, self._repairs)
 
     def _exchange(self, letter: str, request: bytes) -> tuple[int | str, ...]:
         last: ProtocolError | None = None
@@ -161,12 +195,15 @@ class SerialRobot:
                     self._retries += 1
                     self._drain()
                 t0 = time.monotonic_ns()
+                if self._first_write is None:
+                    self._first_write = t0
                 try:
-                    self._ser.write(request)
+                    self._sent += self._ser.write(request) or 0
                 except serial.SerialTimeoutException:
                     self._errors["write_timeout"] += 1
                     continue
                 line = self._ser.read_until(b"\n", protocol.MAX_LINE)
+                self._received += len(line)
                 try:
                     fields = protocol.decode(letter, line)
                 except ProtocolError as e:
@@ -192,7 +229,7 @@ class SerialRobot:
         self._ser.reset_input_buffer()
         deadline = time.monotonic() + self.timeout
         while (n := self._ser.in_waiting) and time.monotonic() < deadline:
-            self._ser.read(n)
+            self._received += len(self._ser.read(n))
 
     # --- lifetime ------------------------------------------------------------------------------
 
