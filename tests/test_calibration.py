@@ -385,7 +385,8 @@ def test_end_to_end_fake_robot_record_calibrate_assess(tmp_path):
 
     recordings = []
     for k, (x, y) in enumerate(SPOTS[:2]):
-        settings = FakeSettings(arena="window", pose=(x, y, 0.0), seed=k + 1, lamps=False)
+        settings = FakeSettings(arena="window", pose=(x, y, 0.0), seed=k + 1, lamps=False,
+                                line_time=False)
         with PtyFakeRobot(settings).start() as bot:
             out = tmp_path / f"ambient{k}.mcap"
             r = _cli("record", "--port", bot.path, "--label", "ambient", "--motion", "spin",

@@ -84,7 +84,14 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+# Tests that do not care about line time: the fake answers at memory speed, and the host's baud
+# needs no plan, so the period is the asked one.
+FAST = 38400
+FAST_ARGS = ("--baud", FAST)
+
+
 def url(seed=SEED, pose=POSE_ARG, **faults) -> str:
+    faults = {"line_time": "off"} | faults
     query = "&".join([f"seed={seed}", f"pose={pose}"] + [f"{k.replace('_', '-')}={v}"
                                                          for k, v in faults.items()])
     return f"khepera-sim://?{query}"
@@ -132,7 +139,7 @@ def pose_still(fake, seconds: float = 0.3) -> bool:
 
 def test_a_deploy_through_the_url_handler(tmp_path, champion, detectors, arena):
     log_path = tmp_path / "url.mcap"
-    res = deploy(Program.load(champion), detectors, url(), None, 2.0, PERIOD, log_path,
+    res = deploy(Program.load(champion), detectors, url(), FAST, 2.0, PERIOD, log_path,
                  {"perceptrons": "default"}, arena, SEED, echo=lambda *_: None)
     log = read_log(log_path)
     assert res["end"] == "finished" and 18 <= res["steps"] <= 21 and res["link"]["failures"] == 0
@@ -158,8 +165,8 @@ def test_a_deploy_through_the_url_handler(tmp_path, champion, detectors, arena):
 
 def test_a_deploy_over_a_pty_stops_the_wheels(tmp_path, detectors, arena):
     log_path = tmp_path / "pty.mcap"
-    with PtyFakeRobot(FakeSettings(seed=2, pose=(0.5, 0.5, 0.0))).start() as bot:
-        res = deploy(Program.load(LIGHT_SEEKER), detectors, bot.path, None, 2.0, PERIOD, log_path,
+    with PtyFakeRobot(FakeSettings(seed=2, pose=(0.5, 0.5, 0.0), line_time=False)).start() as bot:
+        res = deploy(Program.load(LIGHT_SEEKER), detectors, bot.path, FAST, 2.0, PERIOD, log_path,
                      {}, arena, 2, echo=lambda *_: None)
         assert pose_still(bot.fake)
         end_pose = bot.fake.pose
@@ -176,7 +183,7 @@ def test_without_a_tracker_the_log_has_odometry_only(tmp_path, detectors, arena,
     # A real robot has no tracker turret; the fake answers any other turret id as a loopback.
     monkeypatch.setattr(deploy_module, "TRACKER_TURRET", 7)
     log_path = tmp_path / "real.mcap"
-    res = deploy(Program.load(LIGHT_SEEKER), detectors, url(), None, 1.0, PERIOD, log_path, {},
+    res = deploy(Program.load(LIGHT_SEEKER), detectors, url(), FAST, 1.0, PERIOD, log_path, {},
                  arena, SEED, echo=lambda *_: None)
     log = read_log(log_path)
     assert_one_record_per_step(log, res["steps"])
@@ -191,7 +198,7 @@ def test_without_a_tracker_the_log_has_odometry_only(tmp_path, detectors, arena,
 def test_as_a_new_user_fake_robot_then_deploy_then_review(tmp_path, champion):
     """Three commands as a user types them: the fake robot, a deploy to the port it printed,
     and the review of the log."""
-    fake = subprocess.Popen(cli("fake-robot", "--seed", SEED, "--pose", POSE_ARG),
+    fake = subprocess.Popen(cli("fake-robot", "--seed", SEED, "--pose", POSE_ARG, "--line-time", "off"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=_default_sigint)
     try:
@@ -200,7 +207,7 @@ def test_as_a_new_user_fake_robot_then_deploy_then_review(tmp_path, champion):
         assert first.startswith("PORT /dev/pts/"), first
         port = first.split()[1]
         log_path = tmp_path / "X.mcap"
-        dep = run_cli("deploy", champion, "--port", port, "--seconds", 3, "--seed", SEED,
+        dep = run_cli("deploy", champion, "--port", port, "--seconds", 3, "--seed", SEED, *FAST_ARGS,
                       "--log", log_path)
         assert dep.returncode == 0, dep.stderr
         done = dep.stdout.splitlines()[-1]   # after any overrun warnings
@@ -232,8 +239,8 @@ def test_as_a_new_user_fake_robot_then_deploy_then_review(tmp_path, champion):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_motors_and_finishes_the_log(tmp_path, champion, sig):
     log_path = tmp_path / "sig.mcap"
-    with PtyFakeRobot(FakeSettings(seed=3, pose=(0.5, 0.5, 90.0))).start() as bot:
-        proc = subprocess.Popen(cli("deploy", champion, "--port", bot.path, "--seconds", 30,
+    with PtyFakeRobot(FakeSettings(seed=3, pose=(0.5, 0.5, 90.0), line_time=False)).start() as bot:
+        proc = subprocess.Popen(cli("deploy", champion, "--port", bot.path, "--seconds", 30, *FAST_ARGS,
                                     "--log", log_path),
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 preexec_fn=_default_sigint)
@@ -265,7 +272,7 @@ def run_faulty_deploy(tmp_path, program, seconds, stall_at, rate=0.01):
     log_path = tmp_path / "faults.mcap"
     port = url(drop=rate, corrupt=rate, stall_at=stall_at, stall_for=2)
     t0 = time.monotonic()
-    r = run_cli("deploy", program, "--port", port, "--seconds", seconds, "--seed", SEED,
+    r = run_cli("deploy", program, "--port", port, "--seconds", seconds, "--seed", SEED, *FAST_ARGS,
                 "--log", log_path, timeout=seconds + 60)
     wall = time.monotonic() - t0
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
@@ -324,7 +331,7 @@ def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, rate):
 
 def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
     log_path = tmp_path / "lost.mcap"
-    r = run_cli("deploy", champion, "--port", url(disconnect_at=1.5), "--seconds", 20,
+    r = run_cli("deploy", champion, "--port", url(disconnect_at=1.5), "--seconds", 20, *FAST_ARGS,
                 "--log", log_path)
     assert r.returncode == LinkError.exit_code and r.stdout == ""
     assert r.stderr.count("\n") == 1 and r.stderr.startswith("khepera-s2r: error: ")
@@ -341,9 +348,9 @@ def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
 def test_a_pty_that_vanishes_raises_link_error(tmp_path, champion, detectors, arena):
     log_path = tmp_path / "lost.mcap"
     faults = LineFaults(disconnect_at_s=1.0)
-    with PtyFakeRobot(FakeSettings(seed=SEED, pose=POSE, faults=faults)).start() as bot:
+    with PtyFakeRobot(FakeSettings(seed=SEED, pose=POSE, faults=faults, line_time=False)).start() as bot:
         with pytest.raises(LinkError) as e:
-            deploy(Program.load(champion), detectors, bot.path, None, 10, PERIOD, log_path, {},
+            deploy(Program.load(champion), detectors, bot.path, FAST, 10, PERIOD, log_path, {},
                    arena, SEED, link_timeout_s=0.5, echo=lambda *_: None)
         assert bot.ended == DISCONNECTED
     assert "\n" not in str(e.value) and "Input/output error" in str(e.value)
@@ -363,8 +370,8 @@ def test_a_missing_port_is_one_line_and_leaves_no_log(tmp_path, champion):
 def test_an_existing_log_is_refused_before_the_robot_moves(tmp_path, champion):
     log_path = tmp_path / "taken.mcap"
     log_path.write_bytes(b"keep me")
-    with PtyFakeRobot(FakeSettings(seed=4)).start() as bot:
-        r = run_cli("deploy", champion, "--port", bot.path, "--log", log_path)
+    with PtyFakeRobot(FakeSettings(seed=4, line_time=False)).start() as bot:
+        r = run_cli("deploy", champion, "--port", bot.path, "--log", log_path, *FAST_ARGS)
         assert pose_still(bot.fake) and bot.fake.pose == (0.5, 0.5, 0.0)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "already exists" in r.stderr
     assert log_path.read_bytes() == b"keep me"
@@ -384,7 +391,7 @@ def parity(program, detectors, arena, seed, pose, seconds, tmp_path):
                        PERIOD, sim_log)
     simmed_steps = read_log(tmp_path / f"sim-{seed}.mcap").steps
     log_path = tmp_path / f"parity-{seed}.mcap"
-    res = deploy(program, detectors, url(seed, ",".join(map(str, pose))), None, seconds, PERIOD,
+    res = deploy(program, detectors, url(seed, ",".join(map(str, pose))), FAST, seconds, PERIOD,
                  log_path, {}, arena, seed, echo=lambda *_: None)
     log = read_log(log_path)
     n = len(log.steps)

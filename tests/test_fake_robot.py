@@ -143,7 +143,7 @@ def test_bad_fault_settings_are_input_errors(kw, field):
 
 @pytest.fixture
 def pty_bot():
-    bot = PtyFakeRobot(FakeSettings(seed=1)).start()
+    bot = PtyFakeRobot(FakeSettings(seed=1, line_time=False)).start()
     yield bot
     bot.close()
 
@@ -184,7 +184,7 @@ def test_cr_lf_and_crlf_terminators(pty_bot, end):
 
 
 def test_a_pty_disconnect_is_a_link_error():
-    bot = PtyFakeRobot(FakeSettings(faults=LineFaults(disconnect_at_s=0.3))).start()
+    bot = PtyFakeRobot(FakeSettings(faults=LineFaults(disconnect_at_s=0.3), line_time=False)).start()
     try:
         robot = SerialRobot(bot.path, timeout=TIMEOUT)
         t0 = time.monotonic()
@@ -202,7 +202,9 @@ def test_a_pty_disconnect_is_a_link_error():
 # --- in-process, through the khepera-sim:// URL ---------------------------------------------------
 
 def url_robot(query, **kw):
-    return SerialRobot(f"khepera-sim://?{query}", timeout=kw.pop("timeout", TIMEOUT), **kw)
+    """A fake through the URL; these tests do not care about line time."""
+    return SerialRobot(f"khepera-sim://?line-time=off&{query}", timeout=kw.pop("timeout", TIMEOUT),
+                       **kw)
 
 
 def test_the_url_reaches_the_same_firmware_and_the_banner_is_drained():
@@ -299,13 +301,13 @@ def test_bad_urls_are_user_errors(query, err):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_the_fake_robot_command(sig):
     proc = subprocess.Popen([sys.executable, "-m", "khepera_s2r.cli", "fake-robot", "--seed", "6",
-                             "--pose", "0.5,0.5,90", "--lamps", "off"],
+                             "--pose", "0.5,0.5,90", "--lamps", "off", "--baud", "38400"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert select.select([proc.stdout], [], [], 30)[0], "fake-robot printed nothing"
         first = proc.stdout.readline()
         assert first.startswith("PORT /dev/pts/"), first
-        with SerialRobot(first.split()[1], timeout=TIMEOUT) as robot:
+        with SerialRobot(first.split()[1], 38400, timeout=TIMEOUT) as robot:  # paced, 38400
             robot.drive(5, 5)
             assert robot.speeds() == (5, 5)
             assert robot.read().light.min() > 400

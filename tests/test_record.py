@@ -24,7 +24,7 @@ START = (0.5, 0.5, 0.0)
 
 @pytest.fixture
 def bot():
-    with PtyFakeRobot(FakeSettings(seed=7, pose=START)).start() as b:
+    with PtyFakeRobot(FakeSettings(seed=7, pose=START, line_time=False)).start() as b:
         yield b
 
 

@@ -136,11 +136,11 @@ def test_logs_written_by_simulate_deploy_and_record(tmp_path):
     from khepera_s2r.cli import main
 
     prog = "khepera_s2r/control/programs/light_seeker.sexp"
-    url = "khepera-sim://?arena=paper&seed=3&pose=0.5,0.5,30"
+    url = "khepera-sim://?arena=paper&seed=3&pose=0.5,0.5,30&line-time=off"
     sim, dep, rec = (tmp_path / f"{k}.mcap" for k in ("simulate", "deploy", "record"))
     assert main(["simulate", prog, "--seed", "3", "--pose", "0.5,0.5,30", "--steps", "200",
                  "--log", str(sim)]) == 0
-    assert main(["deploy", prog, "--port", url, "--seconds", "2", "--seed", "3",
+    assert main(["deploy", prog, "--port", url, "--seconds", "2", "--seed", "3", "--baud", "38400",
                  "--log", str(dep)]) == 0
     assert main(["record", "--port", url, "--seconds", "1", "--label", "ambient",
                  "--out", str(rec)]) == 0
