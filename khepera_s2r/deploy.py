@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import signal
 import time
 from dataclasses import asdict
@@ -32,6 +33,7 @@ from .robot import Odometry, profile
 from .simulate import nearest_lamp, nearest_lamp_m, step_record
 
 SPIN_SPEED = 2   # record --motion spin: wheel speeds (-2, 2), about 35 degrees a second
+_SIGNED = re.compile(r"-?[0-9]+")   # a garbled tracker field can read "--48"
 
 
 class Stop(Exception):
@@ -83,7 +85,7 @@ class Truth:
         or None."""
         for _ in range(tries):
             fields = self.robot.command("T", TRACKER_TURRET)
-            if len(fields) == 7 and all(str(v).lstrip("-").isdigit() for v in fields[1:]):
+            if len(fields) == 7 and all(_SIGNED.fullmatch(str(v)) for v in fields[1:]):
                 *values, check = (int(v) for v in fields[1:])
                 if tracker_check(values) == check:
                     x, y, h, cols, hits = values
@@ -113,9 +115,9 @@ def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, 
     line first (``linetime.plan_step``): it may be lengthened, or with ``keep_period`` refused."""
     pr = profile()
     plan = plan_step(period_s, pr.baud if baud is None else baud, seconds, keep_period)
-    echo(plan.describe())
     period_s = plan.period_s
     robot = SerialRobot(port, baud)
+    echo(plan.describe())
     truth = Truth(robot, arena)
     meta = {"program": str(program), "port": port, "baud": robot.baud, "period_s": period_s,
             "seconds": seconds, "seed": seed, "truth": "simulated robot" if truth else "none",

@@ -333,7 +333,8 @@ def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
     log_path = tmp_path / "lost.mcap"
     r = run_cli("deploy", champion, "--port", url(disconnect_at=1.5), "--seconds", 20, *FAST_ARGS,
                 "--log", log_path)
-    assert r.returncode == LinkError.exit_code and r.stdout == ""
+    assert r.returncode == LinkError.exit_code and r.stdout.startswith("link plan at 38400 baud")
+    assert r.stdout.count("\n") == 1   # the plan, said at start
     assert r.stderr.count("\n") == 1 and r.stderr.startswith("khepera-s2r: error: ")
     assert "link lost" in r.stderr and "Traceback" not in r.stderr
     log = read_log(log_path)
