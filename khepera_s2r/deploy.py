@@ -84,7 +84,7 @@ class Truth:
         """((x_m, y_m, heading_deg), collisions, hits) from the first reply whose sum checks,
         or None."""
         for _ in range(tries):
-            fields = self.robot.command("T", TRACKER_TURRET)
+            fields = self.robot.command("T", TRACKER_TURRET, line=False)
             if len(fields) == 7 and all(_SIGNED.fullmatch(str(v)) for v in fields[1:]):
                 *values, check = (int(v) for v in fields[1:])
                 if tracker_check(values) == check:

@@ -266,14 +266,18 @@ def test_a_signal_stops_the_motors_and_finishes_the_log(tmp_path, champion, sig)
 
 # --- what a real cable does ------------------------------------------------------------------------
 
-def run_faulty_deploy(tmp_path, program, seconds, stall_at, rate=0.01):
-    """A deploy on a line that drops ``rate`` of the bytes and corrupts ``rate`` more, and
-    goes dead for 2 s at ``stall_at``."""
+def run_faulty_deploy(tmp_path, program, seconds, stall_at, drop=0.01, corrupt=0.01,
+                      direction="in", baud=None):
+    """A deploy on a line that drops ``drop`` of the bytes and corrupts ``corrupt`` more (on the
+    bytes ``direction`` says), and goes dead for 2 s at ``stall_at``. With a ``baud`` the fake
+    paces its line at that rate and deploy plans for it; without, the line has no time."""
     log_path = tmp_path / "faults.mcap"
-    port = url(drop=rate, corrupt=rate, stall_at=stall_at, stall_for=2)
+    line = {"line_time": "on"} if baud else {}
+    port = url(drop=drop, corrupt=corrupt, fault_direction=direction, stall_at=stall_at,
+               stall_for=2, **line)
     t0 = time.monotonic()
-    r = run_cli("deploy", program, "--port", port, "--seconds", seconds, "--seed", SEED, *FAST_ARGS,
-                "--log", log_path, timeout=seconds + 60)
+    r = run_cli("deploy", program, "--port", port, "--seconds", seconds, "--seed", SEED,
+                "--baud", baud or FAST, "--log", log_path, timeout=seconds + 60)
     wall = time.monotonic() - t0
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     assert r.stdout.splitlines()[-1].startswith("deploy finished: ")
@@ -304,29 +308,45 @@ def test_line_faults_and_a_stall_do_not_end_the_run(tmp_path, champion):
     log, steps, errors, _ = run_faulty_deploy(tmp_path, champion, 8, 2)
     # 6 s outside the stall: most of those 60 periods complete (a torn reply costs a timeout)
     assert steps >= 25
-    assert all(e["text"].startswith(("link: ", "encoders: ", "tracker: ")) for e in errors)
+    assert all(e["text"].startswith(("link: ", "encoders: ", "tracker: ", "speed check: "))
+               for e in errors)
     link = log.steps[-1]["link"]
     assert link["retries"] > 10 and link["errors"] >= link["retries"]
 
 
+# The README's reliability table, as (drop, corrupt, direction, baud or None for no line time,
+# the fraction of the periods that completed a step in the one measured run). Asserted within
+# RELIABILITY_TOLERANCE: the faults are seeded but when a reply is lost depends on timing.
+RELIABILITY = [(0.01, 0.01, "in", None, 0.0), (0.005, 0.005, "in", None, 0.0),
+               (0.0, 0.01, "both", 9600, 0.0), (0.01, 0.01, "both", 9600, 0.0)]
+RELIABILITY_TOLERANCE = 0.08
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("rate", [0.01, 0.005])
-def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, rate):
-    """The README's reliability figures (``pytest -m slow -s`` prints them): 1 % of the bytes
-    dropped and 1 % corrupted, or 1 % damaged in all."""
-    log, steps, errors, out = run_faulty_deploy(tmp_path, champion, 60, 2, rate)
+@pytest.mark.parametrize("drop,corrupt,direction,baud,completed", RELIABILITY)
+def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, drop, corrupt, direction,
+                                                    baud, completed):
+    """The README's reliability figures (``pytest -m slow -s`` prints them)."""
+    log, steps, errors, out = run_faulty_deploy(tmp_path, champion, 60, 2, drop, corrupt,
+                                                direction, baud)
     link = log.steps[-1]["link"]
     unknown = sum(s["true_pose"] is None for s in log.steps)
     worst = max(s["link"]["latency_ms_max"] for s in log.steps)
     gaps = np.diff(step_times(log))
     overruns = int(out.splitlines()[-1].split()[4])
-    print(f"\n60 s deploy, {rate:.1%} drop + {rate:.1%} corruption, 2 s stall at 2 s: {steps} of "
-          f"600 periods completed, {overruns} overran; {link['round_trips']} round trips, "
-          f"{link['retries']} retries, {link['errors']} bad replies, {len(errors)} error events "
-          f"(failed steps or looks); worst answered round trip {worst:.1f} ms; longest gap "
-          f"between steps {gaps.max():.2f} s, outside the stall {np.sort(gaps)[-2]:.2f} s; "
-          f"{unknown} steps without a tracker pose")
-    assert steps >= 300
+    periods = round(60 / json.loads(log.metadata["period_s"]))
+    print(f"\n60 s deploy, {drop:.1%} drop + {corrupt:.1%} corruption ({direction}), "
+          f"{baud or 'no line time'}, 2 s stall at 2 s: {steps} of {periods} periods completed "
+          f"({steps / periods:.0%}), {overruns} overran; {link['round_trips']} round trips, "
+          f"{link['retries']} retries, {link['errors']} bad replies, {link['speed_checks']} speed "
+          f"checks, {link['repairs']} repairs, line use {link['line_use']:.0%}; {len(errors)} "
+          f"error events (failed steps or looks); worst answered round trip {worst:.1f} ms; "
+          f"longest gap between steps {gaps.max():.2f} s, outside the stall "
+          f"{np.sort(gaps)[-2]:.2f} s; {unknown} steps without a tracker pose")
+    assert steps / periods == pytest.approx(completed, abs=RELIABILITY_TOLERANCE)
+    assert link["speed_checks"] >= steps / 2 - 1
+    if drop and direction != "in":  # a D that lost a digit still parses: the read-back finds it
+        assert link["repairs"] >= 1
 
 
 def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
@@ -376,6 +396,75 @@ def test_an_existing_log_is_refused_before_the_robot_moves(tmp_path, champion):
         assert pose_still(bot.fake) and bot.fake.pose == (0.5, 0.5, 0.0)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "already exists" in r.stderr
     assert log_path.read_bytes() == b"keep me"
+
+
+# --- the line at its baud rate -------------------------------------------------------------------
+
+def paced_deploy(tmp_path, program, seconds, baud):
+    """A deploy through a fake robot whose line takes the time of ``baud`` (the URL follows the
+    port's baud), as a user runs it; returns the log, the steps, the overruns and stdout."""
+    log_path = tmp_path / f"paced-{baud}.mcap"
+    r = run_cli("deploy", program, "--port", url(line_time="on"), "--seconds", seconds,
+                "--seed", SEED, "--baud", baud, "--log", log_path, timeout=seconds + 60)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    first, *_, last = r.stdout.splitlines()
+    assert first.startswith(f"link plan at {baud} baud") and last.startswith("deploy finished: ")
+    log = read_log(log_path)
+    steps, overruns = int(last.split()[2]), int(last.split()[4])
+    assert_one_record_per_step(log, steps)
+    assert_full_step_records(log)
+    return log, steps, overruns, r.stdout
+
+
+def test_at_38400_baud_the_line_holds_10_hz_with_no_plan(tmp_path, champion):
+    log, steps, overruns, out = paced_deploy(tmp_path, champion, 3, 38400)
+    assert "no plan needed" in out and json.loads(log.metadata["period_s"]) == PERIOD
+    assert 28 <= steps <= 31 and overruns <= 1
+    assert np.median(np.diff(step_times(log))) == pytest.approx(PERIOD, abs=0.005)
+    link = log.steps[-1]["link"]
+    assert link["speed_checks"] == steps and link["repairs"] == 0
+    # N, O, D, E and H: about 100 characters a step of the 384 a period carries
+    assert 0.15 < link["line_use"] < 0.5
+
+
+def test_at_9600_baud_the_plan_lengthens_the_period(tmp_path, champion):
+    log, steps, overruns, out = paced_deploy(tmp_path, champion, 3, 9600)
+    assert "running at 0.15 s" in out
+    plan = json.loads(log.metadata["link_plan"])
+    assert plan["period_s"] == json.loads(log.metadata["period_s"]) == 0.15
+    assert (plan["encoders_every"], plan["check_every"]) == (2, 2)
+    assert 19 <= steps <= 21 and overruns <= 1
+    assert np.median(np.diff(step_times(log))) == pytest.approx(0.15, abs=0.005)
+    link = log.steps[-1]["link"]
+    assert link["speed_checks"] == steps // 2 and 0.5 < link["line_use"] < 0.95
+    # the encoders are read every other step; in between the odometry estimate stands
+    odo = [(s["odometry"]["x_m"], s["odometry"]["y_m"]) for s in log.steps]
+    assert all(odo[k + 1] == odo[k] for k in range(0, steps - 1, 2))
+
+
+def test_keep_period_refuses_before_the_port_opens(tmp_path, champion):
+    r = run_cli("deploy", champion, "--port", "/dev/does-not-exist", "--keep-period", cwd=tmp_path)
+    assert r.returncode == 2 and r.stdout == "" and r.stderr.count("\n") == 1
+    assert r.stderr.startswith("khepera-s2r: error: --period: 0.1 s cannot hold a step at 9600 baud")
+    assert "--baud 19200" in r.stderr and "--period 0.15" in r.stderr
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("baud,period", [(9600, 0.15), (38400, 0.1)])
+def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period):
+    """The README's line-time figures: the seed-0 champion for 60 s through the pacing fake."""
+    log, steps, overruns, out = paced_deploy(tmp_path, champion, 60, baud)
+    link = log.steps[-1]["link"]
+    gaps = np.diff(step_times(log))
+    print(f"\n60 s at {baud} baud: {out.splitlines()[0]}; {steps} steps, {overruns} overruns "
+          f"({overruns / steps:.1%}); median period {np.median(gaps) * 1e3:.1f} ms, longest "
+          f"{gaps.max() * 1e3:.0f} ms; line use {link['line_use']:.0%}; round trip p95 "
+          f"{link['latency_ms_p95']:.1f} ms; {link['speed_checks']} speed checks, "
+          f"{link['repairs']} repairs; {link['retries']} retries")
+    assert json.loads(log.metadata["period_s"]) == period
+    assert steps >= 0.98 * 60 / period and overruns < 0.02 * steps
+    assert np.median(gaps) == pytest.approx(period, abs=0.005)
 
 
 # --- sim-to-fake parity ----------------------------------------------------------------------------

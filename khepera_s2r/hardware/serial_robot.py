@@ -159,10 +159,17 @@ class SerialRobot:
         """LED ``n`` (0 or 1): ``action`` 0 off, 1 on, 2 toggle."""
         self.command("L", n, action)
 
-    def command(self, letter: str, *args: int | str) -> tuple[int | str, ...]:
-        """Send any command of the table and return its decoded reply fields."""
+    def command(self, letter: str, *args: int | str, line: bool = True) -> tuple[int | str, ...]:
+        """Send any command of the table and return its decoded reply fields. ``line=False``:
+        an exchange that does not share the robot's cable (the fake robot's tracker stands in for
+        an overhead camera), left out of the line use."""
         request = protocol.encode(letter, *args)  # ValueError: the caller's bug, not the link's
-        return self._exchange(letter, request)
+        sent, received = self._sent, self._received
+        try:
+            return self._exchange(letter, request)
+        finally:
+            if not line:
+                self._sent, self._received = sent, received
 
     # --- link ----------------------------------------------------------------------------------
 
