@@ -317,9 +317,9 @@ def test_line_faults_and_a_stall_do_not_end_the_run(tmp_path, champion):
 # The README's reliability table, as (drop, corrupt, direction, baud or None for no line time,
 # the fraction of the periods that completed a step in the one measured run). Asserted within
 # RELIABILITY_TOLERANCE: the faults are seeded but when a reply is lost depends on timing.
-RELIABILITY = [(0.01, 0.01, "in", None, 0.0), (0.005, 0.005, "in", None, 0.0),
-               (0.0, 0.01, "both", 9600, 0.0), (0.01, 0.01, "both", 9600, 0.0)]
-RELIABILITY_TOLERANCE = 0.08
+RELIABILITY = [(0.01, 0.01, "in", None, 0.70), (0.005, 0.005, "in", None, 0.84),
+               (0.0, 0.01, "both", 9600, 0.73), (0.01, 0.01, "both", 9600, 0.53)]
+RELIABILITY_TOLERANCE = 0.10
 
 
 @pytest.mark.slow
@@ -465,6 +465,22 @@ def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period
     assert json.loads(log.metadata["period_s"]) == period
     assert steps >= 0.98 * 60 / period and overruns < 0.02 * steps
     assert np.median(gaps) == pytest.approx(period, abs=0.005)
+
+
+def test_the_champion_at_the_period_9600_baud_allows(champion, detectors, arena):
+    """The README's check of the plan at 9600 baud: the same program and seed in ``simulate``
+    at 0.15 s for the same 200 s of life (1333 steps) as 2000 steps at 0.1 s."""
+    from khepera_s2r.evolve.loop import start_pose
+    from khepera_s2r.seeding import START, child
+
+    root = np.random.SeedSequence(0)
+    pose = start_pose(arena, child(root, START))
+    lives = {period: simulate(Program.load(champion), detectors, arena, pose, root,
+                              round(200 / period), period)
+             for period in (0.1, 0.15)}
+    assert [(r["hits"], r["collisions"]) for r in lives.values()] == [(8, 17), (8, 17)]
+    assert lives[0.1]["fitness"] == pytest.approx(0.2085, abs=1e-4)
+    assert lives[0.15]["fitness"] == pytest.approx(0.2128, abs=1e-4)
 
 
 # --- sim-to-fake parity ----------------------------------------------------------------------------

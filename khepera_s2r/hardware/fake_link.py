@@ -282,12 +282,13 @@ class _Wire:
             now = time.monotonic() - t0
             if f.disconnect_at_s is not None and now >= f.disconnect_at_s:
                 return DISCONNECTED
-            fake.advance_to(now)
             while rx and rx[0][0] <= now:
                 due, b = rx.popleft()
                 for line in lines.feed(bytes((b,))):
+                    fake.advance_to(due)  # answered as the robot was when the line end arrived
                     out.append((due + f.latency_s, fake.handle(line),
                                 line != TRACKER_QUERY))
+            fake.advance_to(now)
             while out and out[0][0] <= now:
                 due, reply, paced = out.popleft()
                 if f.stalled(due):
