@@ -451,9 +451,10 @@ def test_keep_period_refuses_before_the_port_opens(tmp_path, champion):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("baud,period", [(9600, 0.15), (38400, 0.1)])
-def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period):
-    """The README's line-time figures: the seed-0 champion for 60 s through the pacing fake."""
+@pytest.mark.parametrize("baud,period,line_use", [(9600, 0.15, 0.64), (38400, 0.1, 0.28)])
+def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period, line_use):
+    """The README's line-time figures: the seed-0 champion for 60 s through the pacing fake
+    (line use as measured once, within 10 points)."""
     log, steps, overruns, out = paced_deploy(tmp_path, champion, 60, baud)
     link = log.steps[-1]["link"]
     gaps = np.diff(step_times(log))
@@ -465,6 +466,7 @@ def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period
     assert json.loads(log.metadata["period_s"]) == period
     assert steps >= 0.98 * 60 / period and overruns < 0.02 * steps
     assert np.median(gaps) == pytest.approx(period, abs=0.005)
+    assert link["line_use"] == pytest.approx(line_use, abs=0.1)
 
 
 def test_the_champion_at_the_period_9600_baud_allows(champion, detectors, arena):

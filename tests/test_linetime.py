@@ -61,6 +61,7 @@ def test_at_19200_baud_and_up_no_plan_is_needed(baud):
     assert not plan.needed and plan.period_s == 0.1
     assert all(plan.encoders_at(k) and plan.check_at(k) for k in range(5))
     assert "no plan needed" in plan.describe()
+    assert f"at most {dict(((19200, 88), (38400, 51)))[baud]} ms of the 0.1 s" in plan.describe()
 
 
 def test_keep_period_refuses_with_the_fix():
