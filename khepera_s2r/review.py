@@ -74,7 +74,8 @@ def summarize(log: Log) -> dict:
     if links:  # running totals: the last one holds the run's count
         out["link"] = {k: links[-1][k] for k in ("round_trips", "retries", "errors")} | {
             "latency_ms_p95": max(x["latency_ms_p95"] for x in links),
-            "latency_ms_max": max(x["latency_ms_max"] for x in links)}
+            "latency_ms_max": max(x["latency_ms_max"] for x in links),
+            "repairs": links[-1].get("repairs"), "line_use": links[-1].get("line_use")}
     by_level = Counter(e["level"] for e in log.events)
     notable: dict[tuple, dict] = {}
     for e in log.events:  # grouped by text with its numbers blanked ("collision at step #")
@@ -125,6 +126,8 @@ def _rows(s: dict) -> list[tuple[str, str]]:
              ("link retries", _fmt(link and link["retries"])),
              ("link errors", _fmt(link and link["errors"])),
              ("link worst latency ms", _fmt(link and link["latency_ms_max"])),
+             ("link speed repairs", _fmt(link and link["repairs"])),
+             ("link line use", _fmt(link and link["line_use"])),
              ("events", _fmt(s["events"]["count"])),
              ("warnings+", _fmt(sum(w["count"] for w in s["events"]["warnings"])))]
     if g:

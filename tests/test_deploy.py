@@ -147,8 +147,9 @@ def test_a_deploy_through_the_url_handler(tmp_path, champion, detectors, arena):
     assert_full_step_records(log)
     assert np.median(np.diff(step_times(log))) == pytest.approx(PERIOD, abs=0.005)
     first, last = log.steps[0], log.steps[-1]
-    assert first["true_pose"]["x_m"] == pytest.approx(POSE[0], abs=1e-3)
-    assert first["odometry"] == pytest.approx(first["true_pose"], abs=1e-3)
+    # the first D, E, H and T can straddle a 20 ms tick: at most 1.8 mm of motion
+    assert first["true_pose"]["x_m"] == pytest.approx(POSE[0], abs=2e-3)
+    assert first["odometry"] == pytest.approx(first["true_pose"], abs=2e-3)
     # odometry starts at the tracker's pose and follows it within the motor noise
     travelled = np.hypot(last["true_pose"]["x_m"] - POSE[0], last["true_pose"]["y_m"] - POSE[1])
     drift = np.hypot(last["odometry"]["x_m"] - last["true_pose"]["x_m"],
