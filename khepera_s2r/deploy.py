@@ -1,7 +1,9 @@
 """The real-time control loop on hardware (``deploy``) and sensor recording for calibration
 (``record``), both over ``SerialRobot`` and both logging to MCAP as they go.
 
-Deploy runs the program through the same ``Runner`` as the simulator, once per control period.
+Deploy runs the program through the same ``Runner`` as the simulator, once per control period,
+planned at the start for the line's baud (``hardware.linetime``: a longer period, encoders and
+the speed read-back on alternate steps, or a refusal).
 A step is complete once its sensors were read and its command answered; every complete step is
 logged, numbered from 0 without gaps (a failed look at the encoders or the tracker only leaves
 its fields empty). A step whose exchange fails is tried again at the next period (the robot

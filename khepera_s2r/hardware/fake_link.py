@@ -257,15 +257,11 @@ class _Wire:
                 free_at = max(free_at, now)
                 due = free_at + c * np.arange(1, len(part) + 1)
                 free_at = float(due[-1])
-            keep = [(t, b) for t, b in zip(due.tolist(), part) if not f.stalled(t)]
-            if keep and f.on_commands:
-                kept = bytes(b for _, b in keep)
-                a = np.frombuffer(kept, np.uint8).copy()  # garble byte by byte, keeping times
-                u = self._gen_out.random((2, a.size))
-                hit = u[1] < f.corrupt
-                a[hit] ^= self._gen_out.integers(1, 256, int(hit.sum()), dtype=np.uint8)
-                keep = [(t, int(b)) for (t, _), b, lost in zip(keep, a, u[0] < f.drop) if not lost]
-            rx.extend(keep)
+            for t, b in zip(due.tolist(), part):
+                if f.stalled(t):
+                    continue  # the line is dead: this byte never arrives
+                got = f.garble(bytes((b,)), self._gen_out) if f.on_commands else (b,)
+                rx.extend((t, g) for g in got)   # a lost byte took its time all the same
         return free_at
 
     def run(self, fd: int) -> str:

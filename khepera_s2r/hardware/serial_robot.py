@@ -38,7 +38,8 @@ class LinkStats:
     ``speed_checks`` counts read-backs of the commanded speed (E), ``repairs`` the D commands
     re-sent because the robot read back another speed. ``line_use`` is the line's utilisation
     since the first command: the characters sent and received, at the baud's character time,
-    over the time elapsed (the protocol talks one way at a time, so 1.0 is a line never idle)."""
+    over the time elapsed (the protocol talks one way at a time, so 1.0 is a line never idle;
+    above 1, the other end is faster than the baud: a fake robot with its line time off)."""
 
     round_trips: int = 0
     retries: int = 0
