@@ -452,7 +452,7 @@ def test_keep_period_refuses_before_the_port_opens(tmp_path, champion):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("baud,period,line_use", [(9600, 0.15, 0.64), (38400, 0.1, 0.28)])
+@pytest.mark.parametrize("baud,period,line_use", [(9600, 0.15, 0.65), (38400, 0.1, 0.28)])
 def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period, line_use):
     """The README's line-time figures: the seed-0 champion for 60 s through the pacing fake
     (line use as measured once, within 10 points)."""
