@@ -7,7 +7,8 @@ encoders or the tracker only leaves its fields empty); a step whose exchange fai
 at the next period (the robot keeps its last command meanwhile); only a link that has answered
 nothing for ``link_timeout_s``, or a port that vanished, ends the run: the motors are told to
 stop, the log is closed, and ``LinkError`` is raised. Ctrl-C and SIGTERM stop the motors and
-finish the log.
+finish the log. The step is planned for the line's baud first (``hardware.linetime``: a longer
+period, the encoders and the speed read-back on alternate steps, or a refusal).
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from .control.perceptron import Detectors
 from .control.program import Program
 from .control.runner import Runner
 from .errors import InputError
+from .hardware.linetime import plan_step
 from .hardware.serial_robot import SerialRobot
 from .logbook import FRAME_LABELS as LABELS, LogWriter
+from .robot import profile
 
 SPIN_SPEED = 2   # record --motion spin: wheel speeds (-2, 2), about 35 degrees a second
 
@@ -35,7 +38,8 @@ def link_summary(robot: SerialRobot) -> dict:
     return {"round_trips": s.round_trips, "retries": s.retries,
             "errors": sum(s.errors.values()) + s.failures,
             "latency_ms_p50": nan(s.latency_p50_ms), "latency_ms_p95": nan(s.latency_p95_ms),
-            "latency_ms_max": nan(s.latency_max_ms)}
+            "latency_ms_max": nan(s.latency_max_ms), "speed_checks": s.speed_checks,
+            "repairs": s.repairs, "line_use": s.line_use}
 
 
 def _check_period(period_s: float, seconds: float) -> None:
@@ -59,21 +63,27 @@ def _open(port: str, baud: int | None, log_path, kind: str, meta: dict, probe: b
 
 def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, seconds: float,
            period_s: float, log_path: str | Path, metadata: dict, arena, seed: int = 0,
-           link_timeout_s: float = 5.0, echo=print) -> dict:
+           link_timeout_s: float = 5.0, echo=print, keep_period: bool = False) -> dict:
     """Run ``program`` on the robot at ``port`` for ``seconds``; ``arena`` is the one the robot
     is in (for the log's scene and, with ground truth, lamp distances). ``seed`` is the life
     seed: given the fake robot's seed too, the controller's random moves are those ``simulate``
-    draws with that seed."""
+    draws with that seed. The period is planned for the line first (``linetime.plan_step``): it
+    may be lengthened, or with ``keep_period`` refused."""
     _check_period(period_s, seconds)
-    meta = {"program": str(program), "period_s": period_s, "seconds": seconds, "seed": seed}
+    plan = plan_step(period_s, profile().baud if baud is None else baud, seconds, keep_period)
+    period_s = plan.period_s
+    meta = {"program": str(program), "period_s": period_s, "seconds": seconds, "seed": seed,
+            "link_plan": plan.as_dict()}
     robot, log = _open(port, baud, log_path, "deploy", meta | metadata, probe=True)
+    echo(plan.describe())
     ep, end, t0 = None, "link lost", time.monotonic_ns()
     try:
         log.write_scene(0, arena.describe())
         robot.set_encoders(0, 0)
         ep = run_episode(robot, Runner(program, detectors, seed), period_s, seconds=seconds,
                          log=log, arena=arena, pace="realtime", link=lambda: link_summary(robot),
-                         link_timeout_s=link_timeout_s, echo=echo)
+                         link_timeout_s=link_timeout_s, echo=echo, encoders_at=plan.encoders_at,
+                         check=(plan.check_at, "speed check", robot.check_speed))
         end = ep.end
         if ep.error:
             raise ep.error

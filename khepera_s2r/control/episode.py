@@ -76,12 +76,16 @@ class Hold:
 def run_episode(robot: Robot, controller, period_s: float, *, steps: int | None = None,
                 seconds: float | None = None, log: LogWriter | None = None, arena=None,
                 pace: str = "sim", label: str | None = None, link=None,
-                link_timeout_s: float = 5.0, echo=None, t0_ns: int = 0) -> Episode:
+                link_timeout_s: float = 5.0, echo=None, t0_ns: int = 0, encoders_at=None,
+                check=None) -> Episode:
     """Run ``controller`` (``Runner``, or ``Hold`` for a recording) on ``robot`` for ``steps``
     steps or ``seconds`` of the robot's time. ``arena`` (the one the robot is in) gives the lamp
     distances; ``label`` makes the log a recording (frames with that label, not steps); ``link``
     is a callable giving the link's statistics for each record; ``echo`` is told of warnings.
-    Log times are the robot's, from its first read, plus ``t0_ns``."""
+    Log times are the robot's, from its first read, plus ``t0_ns``. A step plan for a slow
+    line: ``encoders_at(step)`` says whether to read the encoders (between readings the
+    odometry's estimate stands), ``check = (at(step), what, fn)`` a look taken after the command
+    on the steps ``at`` names (a failure is logged, the step goes on)."""
     if pace not in PACES:
         raise ValueError(f"pace {pace!r} is not one of {', '.join(PACES)}")
     if not period_s > 0:
@@ -138,7 +142,12 @@ def run_episode(robot: Robot, controller, period_s: float, *, steps: int | None 
                         log.write_frame(t, {"proximity": rec.proximity.tolist(),
                                             "light": rec.light.tolist(), "label": label})
                 else:
-                    odom = _feed(odo, robot, log, t)
+                    if check and check[0](ep.steps):
+                        _look(check[2], log, t, check[1])
+                    if encoders_at is None or encoders_at(ep.steps):
+                        odom = _feed(odo, robot, log, t)
+                    else:
+                        odom = odo.pose
                     now = _look(robot.truth, log, t, "tracker")
                     if pending and log:
                         finish(pending, now)

@@ -6,11 +6,14 @@ driver reads it as the robot's ``truth()``; a real robot has no such turret, and
 
 from __future__ import annotations
 
+import re
+
 from ..errors import LinkError
 from ..robot import Truth
 
 TRACKER_TURRET = 254
 TRACKER_MODULUS = 999_983
+_SIGNED = re.compile(r"-?[0-9]+")   # a garbled field can read "--48"
 
 
 def tracker_check(values) -> int:
@@ -28,7 +31,7 @@ def tracker_values(x_m: float, y_m: float, heading_deg: float, collisions: int, 
 def parse_tracker(fields) -> Truth | None:
     """The host side: a ``Truth`` from the decoded reply fields (turret id first), or None when
     the reply is not the tracker's or its sum does not check."""
-    if len(fields) != 7 or not all(str(v).lstrip("-").isdigit() for v in fields[1:]):
+    if len(fields) != 7 or not all(_SIGNED.fullmatch(str(v)) for v in fields[1:]):
         return None
     *values, check = (int(v) for v in fields[1:])
     if tracker_check(values) != check:
