@@ -318,7 +318,7 @@ def test_line_faults_and_a_stall_do_not_end_the_run(tmp_path, champion):
 # The README's reliability table, as (drop, corrupt, direction, baud or None for no line time,
 # the fraction of the periods that completed a step in the one measured run). Asserted within
 # RELIABILITY_TOLERANCE: the faults are seeded but when a reply is lost depends on timing.
-RELIABILITY = [(0.01, 0.01, "in", None, 0.70), (0.005, 0.005, "in", None, 0.84),
+RELIABILITY = [(0.01, 0.01, "in", None, 0.72), (0.005, 0.005, "in", None, 0.87),
                (0.0, 0.01, "both", 9600, 0.73), (0.01, 0.01, "both", 9600, 0.56)]
 RELIABILITY_TOLERANCE = 0.10
 
