@@ -86,3 +86,28 @@ def test_evolve_task_avoid_end_to_end(cli, tmp_path):
     assert "mean_cells" in champ["held_out"] and "cells" in r.stdout
     s = cli("simulate", out / "champion.json", "--task", "avoid", "--steps", 150, "--json")
     assert s.returncode == 0 and "cells" in json.loads(s.stdout)
+
+
+# The README's avoid figures (Workflow 1, "Another task"), from the documented commands; the
+# champion is deterministic for a seed, so the tolerance only covers the last digit printed.
+AVOID_README = {"champion": (None, None), "avoider": (None, None), "random": (None, None)}
+
+
+@pytest.mark.slow
+def test_the_evolved_avoider_beats_the_hand_written_one_and_random_programs(cli, tmp_path):
+    out = tmp_path / "avoid"
+    r = cli("evolve", "--task", "avoid", "--generations", 30, "--seed", 0, "--quiet",
+            "--out", out, timeout=3600)
+    assert r.returncode == 0, r.stderr
+    a = cli("assess", out / "champion.json", "khepera_s2r/control/programs/avoider.sexp",
+            "--task", "avoid", "--json", timeout=3600)
+    assert a.returncode == 0, a.stderr
+    rows = json.loads(a.stdout)["rows"]
+    got = {"champion": rows[0], "avoider": rows[1], "random": rows[2]}
+    fitness = {k: (2 * v["mean_collisions"] + 100 - v["mean_hits"]) / 100 for k, v in got.items()}
+    print({k: (round(v["mean_hits"], 2), round(v["mean_collisions"], 2)) for k, v in got.items()})
+    assert fitness["champion"] < fitness["avoider"] < fitness["random"]
+    assert got["champion"]["mean_hits"] >= 5 * got["random"]["mean_hits"]
+    for name, (cells, collisions) in AVOID_README.items():
+        assert got[name]["mean_hits"] == pytest.approx(cells, abs=0.01)
+        assert got[name]["mean_collisions"] == pytest.approx(collisions, abs=0.01)
