@@ -289,6 +289,28 @@ def test_calibrated_champion_gets_clearly_more_hits_in_the_window_room(rec, tmp_
 
 # ---- the README's table (slow) --------------------------------------------------------------------
 
+# The README's calibration table (Workflow 2, "Measured"): the champion's held-out mean hits.
+README_CALIBRATION_HITS = {("paper", "paper"): 8.85,
+                           ("office", "uncalibrated"): 4.25, ("office", "calibrated"): 8.35,
+                           ("window", "uncalibrated"): 1.85, ("window", "calibrated"): 8.40}
+# The README's target recall figures (Workflow 2, "What it cannot fix"), docs/calibration.md's table.
+README_RECALL = {("desklamp", "training (uncalibrated)"): 0.41,
+                 ("desklamp", "ambient 40 s, a 4th spot by the desk lamp"): 0.19,
+                 ("office", "training (uncalibrated)"): 0.26, ("office", "ambient 30 s"): 0.06,
+                 ("office", "ambient 30 s + labelled 4 x 6 s"): 0.77}
+
+
+def hits_tolerance(per_trial: np.ndarray) -> float:
+    """A mean of 20 trials against a printed figure: three standard errors of the mean (from the
+    trials' own spread), and never under 0.25 hits (a steady program hits alike every trial)."""
+    return max(3 * per_trial.std(ddof=1) / np.sqrt(len(per_trial)), 0.25)
+
+
+def rate_tolerance(p: float, n: int) -> float:
+    """A rate over n independent frames against a figure printed to the per cent: three binomial
+    standard errors plus the rounding."""
+    return 3 * np.sqrt(p * (1 - p) / n) + 0.005
+
 @pytest.mark.slow
 def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
     """The table in docs/calibration.md: held-out mean hits (20 trials of 2000 steps, the
@@ -301,16 +323,20 @@ def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
     recs["desklamp"] = ambient_recording(load_arena("desklamp"), tmp_path / "desklamp.mcap")
     names = list(programs)
 
-    def hits(det, room):
-        return assess([programs[n] for n in names], det, load_arena(room), 2000, 0, 20)["hits"].mean(axis=1)
+    trials = {}
 
-    paper = hits(_default(), "paper")
+    def hits(det, room, key):
+        trials[key] = assess([programs[n] for n in names], det, load_arena(room), 2000, 0, 20)["hits"]
+        return trials[key].mean(axis=1)
+
+    paper = hits(_default(), "paper", ("paper", "paper"))
     lines = ["| room | program | paper | uncalibrated | calibrated | calibrated / paper |",
              "|---|---|---|---|---|---|"]
     results = {}
     for room in rooms[1:]:
         cal = calibrate([recs[room]], tmp_path / f"{room}.json").detectors
-        results[room] = (hits(_default(), room), hits(cal, room))
+        results[room] = (hits(_default(), room, (room, "uncalibrated")),
+                         hits(cal, room, (room, "calibrated")))
         for i, n in enumerate(names):
             un, ca = results[room][0][i], results[room][1][i]
             lines.append(f"| {room} | {n} | {paper[i]:.2f} | {un:.2f} | {ca:.2f} | "
@@ -321,6 +347,10 @@ def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
     assert lost, "no room costs the uncalibrated champion half its hits"
     for room in lost:
         assert results[room][1][c] >= 0.8 * paper[c], room
+    # the README's figures for the champion, each within the noise of its 20 trials
+    for key, figure in README_CALIBRATION_HITS.items():
+        got = trials[key][c]
+        assert abs(got.mean() - figure) <= hits_tolerance(got), (key, got.mean(), figure)
 
 
 @pytest.mark.slow
@@ -368,11 +398,14 @@ def test_table_of_target_detection(rec, tmp_path):
             east_ = det.decide(*data["east"][0])[1][:, 4:].any(axis=1).mean()
             (f, truth) = data["lamp"]
             recall = det.decide(*f)[1][:, 4:][truth].mean()
-            seen[name, label] = (off, east_, recall)
+            seen[name, label] = (off, east_, recall, int(truth.sum()))
             lines.append(f"| {name} | {label} | {off:.1%} | {east_:.1%} | {recall:.1%} |")
     print("\n" + "\n".join(lines))
     # ambient-only calibrations never let room light fire a target detector
     assert all(v[0] <= 0.005 for (_, label), v in seen.items() if label == "ambient 30 s")
+    for key, figure in README_RECALL.items():
+        recall, n = seen[key][2], seen[key][3]
+        assert abs(recall - figure) <= rate_tolerance(figure, n), (key, recall, figure, n)
 
 
 def _cli(*args, timeout=120):

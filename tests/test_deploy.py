@@ -302,6 +302,11 @@ def test_line_faults_and_a_stall_do_not_end_the_run(tmp_path, champion):
     assert link["retries"] > 10 and link["errors"] >= link["retries"]
 
 
+# The README's reliability table (Workflow 3): fault rate -> steps completed of 600 periods,
+# retries, bad replies, worst gap between steps outside the stall (s).
+README_RELIABILITY = {0.01: (467, 806, 840, 0.52), 0.005: (532, 436, 446, 0.50)}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("rate", [0.01, 0.005])
 def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, rate):
@@ -320,6 +325,13 @@ def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, rate):
           f"between steps {gaps.max():.2f} s, outside the stall {np.sort(gaps)[-2]:.2f} s; "
           f"{unknown} steps without a tracker pose")
     assert steps >= 300
+    # the README's reliability table, each count within three Poisson standard deviations of
+    # the events behind it (lost periods, retries, bad replies), the gap within 0.1 s
+    want_steps, want_retries, want_bad, want_gap = README_RELIABILITY[rate]
+    assert abs(steps - want_steps) <= 3 * np.sqrt(600 - want_steps), steps
+    assert abs(link["retries"] - want_retries) <= 3 * np.sqrt(want_retries), link["retries"]
+    assert abs(link["errors"] - want_bad) <= 3 * np.sqrt(want_bad), link["errors"]
+    assert abs(np.sort(gaps)[-2] - want_gap) <= 0.1, np.sort(gaps)[-2]
 
 
 def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
@@ -420,6 +432,10 @@ def test_deployed_to_the_fake_it_behaves_as_simulated(tmp_path, champion, detect
     assert p["gap_m"].mean() < 0.002 and p["gap_m"].max() < 0.01
 
 
+# The README's parity figures ("No gap of our own making"): hits in 20 s, by seed.
+README_PARITY_HITS = {1: 1, 3: 1, 2: 1, 4: 0}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed,pose", [(1, (0.6, 0.35, -45.0)), (3, (0.5, 0.5, 90.0)),
                                        (2, (0.2, 0.6, -30.0)), (4, (0.3, 0.3, 45.0))])
@@ -434,3 +450,9 @@ def test_twenty_seconds_deployed_match_simulate(tmp_path, champion, detectors, a
           f"{p['same_actions']:.0%} of actions the same")
     assert p["sim_hits"] == p["fake_hits"]
     assert p["sensor_gap_before_touch"] <= 2 and gap[:50].mean() < 0.002
+    # the README's parity figures: these hits, the same collisions, mean path gaps up to 26 mm
+    # (10 mm of tolerance: contacts resolved a few millimetres apart compound over a life) and
+    # 96-100 % of actions equal (3 points of tolerance)
+    assert p["fake_hits"] == README_PARITY_HITS[seed]
+    assert p["sim_collisions"] == p["fake_collisions"]
+    assert gap.mean() <= 0.026 + 0.010 and p["same_actions"] >= 0.96 - 0.03
