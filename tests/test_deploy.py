@@ -326,12 +326,13 @@ def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, champion, rate):
           f"{unknown} steps without a tracker pose")
     assert steps >= 300
     # the README's reliability table, each count within three Poisson standard deviations of
-    # the events behind it (lost periods, retries, bad replies), the gap within 0.1 s
+    # the events behind it (lost periods, retries, bad replies); the worst gap, a maximum of a
+    # few timeouts, at most 0.1 s over the figure (measured on a loaded machine: 0.38 to 0.61 s)
     want_steps, want_retries, want_bad, want_gap = README_RELIABILITY[rate]
     assert abs(steps - want_steps) <= 3 * np.sqrt(600 - want_steps), steps
     assert abs(link["retries"] - want_retries) <= 3 * np.sqrt(want_retries), link["retries"]
     assert abs(link["errors"] - want_bad) <= 3 * np.sqrt(want_bad), link["errors"]
-    assert abs(np.sort(gaps)[-2] - want_gap) <= 0.1, np.sort(gaps)[-2]
+    assert np.sort(gaps)[-2] <= want_gap + 0.1, np.sort(gaps)[-2]
 
 
 def test_a_disconnect_ends_the_run_cleanly(tmp_path, champion):
