@@ -25,6 +25,7 @@ from khepera_s2r.deploy import deploy
 from khepera_s2r.errors import LinkError
 from khepera_s2r.hardware.fake_link import DISCONNECTED, FakeSettings, LineFaults, PtyFakeRobot
 from khepera_s2r.logbook import ACTIONS, STEP, TF, LogWriter, read_log
+from khepera_s2r.paths import ROOT
 from khepera_s2r.review import summarize
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import load_arena
@@ -366,11 +367,18 @@ def test_a_pty_that_vanishes_raises_link_error(tmp_path, champion, detectors, ar
 
 
 def test_a_missing_port_is_one_line_and_leaves_no_log(tmp_path, champion):
-    r = run_cli("deploy", champion, "--port", "/dev/does-not-exist", "--seconds", 1, cwd=tmp_path)
+    # the default log would go to the clone's logs/: a clone of symlinks, to see that it does not
+    home, cwd = tmp_path / "clone", tmp_path / "cwd"
+    cwd.mkdir()
+    home.mkdir()
+    for folder in ("hardware", "urdf", "calibration"):
+        (home / folder).symlink_to(ROOT / folder)
+    r = run_cli("deploy", champion, "--port", "/dev/does-not-exist", "--seconds", 1, cwd=cwd,
+                env=os.environ | {"KHEPERA_S2R_HOME": str(home)})
     assert r.returncode == LinkError.exit_code and r.stdout == ""
     assert r.stderr == ("khepera-s2r: error: cannot open serial port /dev/does-not-exist: "
                         "No such file or directory\n")
-    assert os.listdir(tmp_path) == []   # not even the default logs/ folder
+    assert os.listdir(cwd) == [] and not (home / "logs").exists()   # not even the logs/ folder
 
 
 def test_an_existing_log_is_refused_before_the_robot_moves(tmp_path, champion):
