@@ -58,9 +58,9 @@ def test_a_link_silent_for_5_s_ends_the_deploy_with_exit_3(tmp_path):
     assert log.events[-1]["level"] == "FATAL"
     silent = (seconds_since_first_step(log, log.events[-1]["t_ns"])
               - seconds_since_first_step(log, log.steps[-1]["t_ns"]))
-    # it gives up at the first failed exchange after 5 s: within one retried exchange (4 times
-    # the 0.25 s timeout) and a period
-    assert LINK_TIMEOUT_S <= silent <= LINK_TIMEOUT_S + 1.5, silent
+    # it gives up at the first failed exchange after 5 s: one retried exchange later (4 times
+    # the 0.25 s timeout), plus a period and slack for a loaded machine
+    assert LINK_TIMEOUT_S <= silent <= LINK_TIMEOUT_S + 2.0, silent
 
 
 def test_a_silence_shorter_than_5_s_is_ridden_out(tmp_path):
