@@ -26,6 +26,7 @@ from khepera_s2r.deploy import deploy
 from khepera_s2r.errors import LinkError
 from khepera_s2r.sim.fake_link import DISCONNECTED, FakeSettings, LineFaults, PtyFakeRobot
 from khepera_s2r.logbook import ACTIONS, STEP, TF, LogWriter, read_log
+from khepera_s2r.paths import ROOT
 from khepera_s2r.review import summarize
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import load_arena
@@ -383,11 +384,18 @@ def test_a_pty_that_vanishes_raises_link_error(tmp_path, champion, detectors, ar
 
 
 def test_a_missing_port_is_one_line_and_leaves_no_log(tmp_path, champion):
-    r = run_cli("deploy", champion, "--port", "/dev/does-not-exist", "--seconds", 1, cwd=tmp_path)
+    # the default log would go to the clone's logs/: a clone of symlinks, to see that it does not
+    home, cwd = tmp_path / "clone", tmp_path / "cwd"
+    cwd.mkdir()
+    home.mkdir()
+    for folder in ("hardware", "urdf", "calibration"):
+        (home / folder).symlink_to(ROOT / folder)
+    r = run_cli("deploy", champion, "--port", "/dev/does-not-exist", "--seconds", 1, cwd=cwd,
+                env=os.environ | {"KHEPERA_S2R_HOME": str(home)})
     assert r.returncode == LinkError.exit_code and r.stdout == ""
     assert r.stderr == ("khepera-s2r: error: cannot open serial port /dev/does-not-exist: "
                         "No such file or directory\n")
-    assert os.listdir(tmp_path) == []   # not even the default logs/ folder
+    assert os.listdir(cwd) == [] and not (home / "logs").exists()   # not even the logs/ folder
 
 
 def test_an_existing_log_is_refused_before_the_robot_moves(tmp_path, champion):
@@ -537,6 +545,10 @@ def test_deployed_to_the_fake_it_behaves_as_simulated(tmp_path, champion, detect
     assert p["gap_m"].mean() < 0.002 and p["gap_m"].max() < 0.01
 
 
+# The README's parity figures ("No gap of our own making"): hits in 20 s, by seed.
+README_PARITY_HITS = {1: 1, 3: 1, 2: 1, 4: 0}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed,pose", [(1, (0.6, 0.35, -45.0)), (3, (0.5, 0.5, 90.0)),
                                        (2, (0.2, 0.6, -30.0)), (4, (0.3, 0.3, 45.0))])
@@ -551,3 +563,9 @@ def test_twenty_seconds_deployed_match_simulate(tmp_path, champion, detectors, a
           f"{p['same_actions']:.0%} of actions the same")
     assert p["sim_hits"] == p["fake_hits"]
     assert p["sensor_gap_before_touch"] <= 2 and gap[:50].mean() < 0.002
+    # the README's parity figures: these hits, the same collisions, mean path gaps up to 26 mm
+    # (10 mm of tolerance: contacts resolved a few millimetres apart compound over a life) and
+    # 96-100 % of actions equal (3 points of tolerance)
+    assert p["fake_hits"] == README_PARITY_HITS[seed]
+    assert p["sim_collisions"] == p["fake_collisions"]
+    assert gap.mean() <= 0.026 + 0.010 and p["same_actions"] >= 0.96 - 0.03
