@@ -135,11 +135,10 @@ def cmd_simulate(args) -> None:
 
 
 def cmd_evolve(args) -> None:
+    from dataclasses import fields
     from pathlib import Path
 
     from .control.perceptron import load_detectors
-    from dataclasses import fields
-
     from .evolve.loop import Settings, resume_settings
     from .evolve.run import run
     from .sim.arena import load_arena

@@ -213,14 +213,13 @@ class Evolution:
         return evaluate([prog], self.detectors, self.life, pose, [seed], record=(0,))
 
 
-
 _TYPE = {"int": {"type": "integer"}, "float": {"type": "number"}, "str": {"type": "string"},
          "bool": {"type": "boolean"}}
 
 
-def _record(cls, **extra) -> dict:
+def _record(cls) -> dict:
     """The JSON Schema of a dataclass of plain fields, as written by ``asdict``."""
-    props = {f.name: _TYPE.get(str(f.type), {}) for f in fields(cls)} | extra
+    props = {f.name: _TYPE.get(str(f.type), {}) for f in fields(cls)}
     return {"type": "object", "properties": props, "required": list(props)}
 
 
@@ -232,9 +231,8 @@ CHECKPOINT_SCHEMA = {"type": "object", "required": ["settings", "arena", "detect
                          "detectors": {"type": "object"}, "next_generation": {"type": "integer"},
                          "population": {"type": "array", "items": {"type": "string"}},
                          "history": {"type": "array", "items": _record(Generation)}}}
-# settings left out (by an older version) take their defaults
 _CHECK = compile_schema(CHECKPOINT_SCHEMA)
-_SETTINGS_CHECK = compile_schema(_record(Settings) | {"required": []})
+_SETTINGS_CHECK = compile_schema(_record(Settings) | {"required": []})  # missing: the default
 
 
 def read_checkpoint(out: Path) -> dict:
@@ -287,8 +285,9 @@ def resume_settings(out: Path, given: dict, arena: str | None = None,
     if perceptrons is not None and load_detectors(perceptrons).to_json() != data["detectors"]:
         wrong.append(f"--perceptrons {perceptrons} (the run has other perceptrons)")
     if wrong:
-        raise InputError(f"--resume {out}", f"{'; '.join(wrong)} contradicts its checkpoint; "
-                                            "leave it out to resume")
+        verb = "contradicts" if len(wrong) == 1 else "contradict"
+        raise InputError(f"--resume {out}", f"{'; '.join(wrong)} {verb} its checkpoint; leave "
+                                            f"{'it' if len(wrong) == 1 else 'them'} out to resume")
     generations = given.get("generations", saved.generations)
     if generations < data["next_generation"]:
         raise InputError(f"--generations {generations}",
