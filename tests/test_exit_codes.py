@@ -50,7 +50,7 @@ def readme_codes() -> dict[int, str]:
 
 def test_every_row_of_the_exit_code_table(tmp_path):
     rows = readme_codes()
-    assert sorted(rows) == [0, 1, 2, 3, 4, 130]
+    assert sorted(rows) == [0, 1, 2, 3, 4, 130, 143]
     walked = set()
 
     # 0: success
@@ -94,16 +94,20 @@ def test_every_row_of_the_exit_code_table(tmp_path):
     assert r.returncode == 4 and "KHEPERA_S2R_HOME" in one_line(r.stderr)
     walked.add(4)
 
-    # 130: Ctrl-C anywhere else; an evolution so interrupted resumes
+    # 130 and 143: Ctrl-C or SIGTERM anywhere else; an evolution so stopped resumes
     out_dir = tmp_path / "run"
-    evolve = started("evolve", "--population", 6, "--generations", 500, "--steps", 60,
-                     "--workers", 1, "--quiet", "--out", out_dir)
-    while not (out_dir / "checkpoint.json").exists() and evolve.poll() is None:
-        time.sleep(0.02)
-    evolve.send_signal(signal.SIGINT)
-    _, err = evolve.communicate(timeout=60)
-    assert evolve.returncode == 130 and one_line(err) == "khepera-s2r: interrupted"
-    walked.add(130)
+    argv = ["evolve", "--population", 6, "--generations", 500, "--steps", 60, "--workers", 1,
+            "--quiet", "--out", out_dir]
+    for sig, code, said in ((signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")):
+        evolve = started(*argv)
+        while not (out_dir / "checkpoint.json").exists() and evolve.poll() is None:
+            time.sleep(0.02)
+        time.sleep(0.3)
+        evolve.send_signal(sig)
+        _, err = evolve.communicate(timeout=60)
+        assert evolve.returncode == code and one_line(err) == f"khepera-s2r: {said}"
+        walked.add(code)
+        argv = ["evolve", "--resume", out_dir, "--quiet", "--workers", 1]
 
     assert walked == set(rows)
 
