@@ -170,6 +170,12 @@ def test_resume_refuses_contradicting_options_in_one_line(tmp_path, two_generati
                     "already done 2")
     _one_line_error(_cli("evolve", "--resume", d, "--out", tmp_path / "x"), "--out")
     _one_line_error(_cli("evolve", "--resume", tmp_path / "none"), "No such file")
+    early = tmp_path / "early"     # killed before its first checkpoint: only a temporary
+    early.mkdir()
+    (early / ".checkpoint.tmp99.json").write_text('{"form')
+    _one_line_error(_cli("evolve", "--resume", early), "nothing to resume", "--out")
+    run(replace(TINY, generations=1), ARENA, DET, early, progress=False)   # ... so it starts again
+    assert not list(early.glob(".*"))
     _one_line_error(_cli("evolve", *TINY_ARGS, "--out", d), "--resume")   # never overwritten
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "notes.txt").write_text("mine")

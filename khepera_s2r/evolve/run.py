@@ -36,8 +36,6 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
     evo = Evolution(settings, arena, detectors, out)
     if resume:
         evo.resume()
-        for stale in out.glob(TEMPORARY):   # left by a run killed while writing
-            stale.unlink(missing_ok=True)
     else:
         if (out / CHECKPOINT).exists():
             raise InputError(out, f"already holds an evolution; resume it with --resume {out} "
@@ -46,6 +44,8 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
             raise InputError(out, "exists and is not empty; choose a new or empty --out folder")
         out.mkdir(parents=True, exist_ok=True)
         evo.start()
+    for stale in out.glob(TEMPORARY):   # left by a run killed while writing
+        stale.unlink(missing_ok=True)
     evo.checkpoint()      # from here on the folder can be resumed (with these generations)
     _write_history(evo, out)
     client = None
