@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from khepera_s2r.errors import InputError, KheperaError
+from khepera_s2r.errors import InputError
 from khepera_s2r.paths import ROOT
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, Light, load_arena
@@ -387,7 +387,7 @@ def test_batched_world_equals_single_robots():
 def test_dynamic_mode_refuses_a_batch():
     """Bullet couples the bodies of one world, so dynamic robots cannot be batched; the batched
     world is kinematic and a dynamic World says so."""
-    with pytest.raises(KheperaError, match="one robot"):
+    with pytest.raises(ValueError, match="one robot"):
         World(clutter(), 2, mode="dynamic")
 
 
@@ -419,13 +419,13 @@ def test_the_dynamic_mode_is_deterministic():
 
 def test_world_rejects_bad_arguments():
     a = open_arena()
-    with pytest.raises(KheperaError, match="mode"):
+    with pytest.raises(InputError, match="mode"):    # a user can name a mode (khepera-sim://)
         World(a, 1, mode="teleport")
-    with pytest.raises(KheperaError):
+    with pytest.raises(ValueError):                   # the rest are a caller's bugs
         World(a, 0)
     w = World(a, 2)
     try:
-        with pytest.raises(KheperaError, match="seeds"):
+        with pytest.raises(ValueError, match="seeds"):
             w.reset(np.zeros((2, 3)) + 0.5, [np.random.SeedSequence(0)])
     finally:
         w.close()

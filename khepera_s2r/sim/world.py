@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, KheperaError
+from ..errors import InputError
 from ..robot import Frame, Profile, profile as default_profile, urdf_path
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
@@ -42,13 +42,13 @@ class World:
     def __init__(self, arena: Arena, n: int = 1, mode: str = "kinematic", noise: bool = True,
                  physics_hz: float = 100.0, profile: Profile | None = None):
         if mode not in MODES:
-            raise KheperaError(f"unknown motion mode {mode!r} (expected {' or '.join(MODES)})")
-        if n < 1:
-            raise KheperaError("a world needs at least one robot")
+            raise InputError("mode", f"unknown motion mode {mode!r} (expected {' or '.join(MODES)})")
+        if n < 1:   # the callers' own mistakes below: bugs, with their tracebacks
+            raise ValueError("a world needs at least one robot")
         if mode == "dynamic" and n > 1:
             # Bullet couples bodies in one world (the solver orders all contacts together), so
             # dynamic robots would not live independent lives; the batched world is kinematic.
-            raise KheperaError("dynamic mode simulates one robot per world")
+            raise ValueError("dynamic mode simulates one robot per world")
         self.arena, self.n, self.mode, self.noise = arena, n, mode, noise
         self.physics_hz = physics_hz
         self.pr = pr = profile or default_profile()
@@ -105,7 +105,7 @@ class World:
         from its own life seed (streams SENSE and MOTOR below it)."""
         poses = np.asarray(poses, dtype=float).reshape(self.n, 3)
         if len(seeds) != self.n:
-            raise KheperaError(f"{len(seeds)} seeds for {self.n} robots")
+            raise ValueError(f"{len(seeds)} seeds for {self.n} robots")
         self.x, self.y = poses[:, 0].copy(), poses[:, 1].copy()
         self.th = np.radians(poses[:, 2])
         self.sense_noise = NoiseBank([child(s, SENSE) for s in seeds], 16)
