@@ -64,90 +64,99 @@ def _shown(v: Any) -> str:
 
 
 def compile_schema(schema: dict) -> Check:
-    """A function that returns None for a matching value and raises ``Mismatch`` otherwise."""
-    checks: list[Check] = []
-    kind = schema.get("type")
-    is_record = "properties" in schema or "required" in schema
-    if kind is not None and not (kind == "object" and is_record):   # a record checks its own
-        ok, name = _TYPES[kind]
-
-        def check_type(v):
-            if not ok(v):
-                raise Mismatch(f"expected {name}, got {_shown(v)}")
-        checks.append(check_type)
-    if "enum" in schema:
-        allowed = list(schema["enum"])
-
-        def check_enum(v):
-            if v not in allowed:
-                raise Mismatch(f"{_shown(v)} is not one of {', '.join(map(str, allowed))}")
-        checks.append(check_enum)
+    """A function that returns None for a matching value and raises ``Mismatch`` otherwise.
+    Each schema becomes one closure (type, length, items, enum checked together): a step
+    message is a few dozen Python calls."""
     if "anyOf" in schema:
-        options = [compile_schema(s) for s in schema["anyOf"]]
-        nullable = any(_bare(s) == "null" for s in schema["anyOf"])
+        if set(schema) - {"anyOf", "title"}:
+            raise ValueError("anyOf beside other keywords is not supported")
+        return _any_of([compile_schema(s) for s in schema["anyOf"]],
+                       any(_bare(s) == "null" for s in schema["anyOf"]))
+    kind = schema.get("type")
+    if kind == "object" or "properties" in schema or "required" in schema:
+        return _object(schema)
+    if kind == "array":
+        return _array(schema)
+    return _scalar(kind, schema.get("enum"))
 
-        def check_any(v):
-            if v is None and nullable:
-                return
-            errors = []
-            for option in options:
+
+def _any_of(options: list[Check], nullable: bool) -> Check:
+    def check(v):
+        if v is None and nullable:
+            return
+        errors = []
+        for option in options:
+            try:
+                return option(v)
+            except Mismatch as e:
+                errors.append(e)
+        # the most telling failure: one that got past a type check (it has a path)
+        raise max(errors, key=lambda e: len(e.path))
+    return check
+
+
+def _scalar(kind: str | None, enum: list | None) -> Check:
+    ok, name = _TYPES[kind] if kind else ((lambda v: True), "anything")
+    allowed = None if enum is None else list(enum)
+
+    def check(v):
+        if not ok(v):
+            raise Mismatch(f"expected {name}, got {_shown(v)}")
+        if allowed is not None and v not in allowed:
+            raise Mismatch(f"{_shown(v)} is not one of {', '.join(map(str, allowed))}")
+    return check
+
+
+_ABSENT = object()
+
+
+def _object(schema: dict) -> Check:
+    props = schema.get("properties", {})
+    order = list(schema.get("required", []))
+    required = frozenset(order)
+    scalars = [(k, _PY[_bare(sub)], _bare(sub) == "number", _TYPES[_bare(sub)][1])
+               for k, sub in props.items() if _bare(sub)]
+    nested = [(k, compile_schema(sub)) for k, sub in props.items() if not _bare(sub)]
+
+    def check(v):
+        if type(v) is not dict:
+            raise Mismatch(f"expected an object, got {_shown(v)}")
+        if not required <= v.keys():
+            raise Mismatch("missing").inside("." + next(k for k in order if k not in v))
+        for key, types, number, name in scalars:
+            x = v.get(key, _ABSENT)
+            if x is not _ABSENT and (type(x) not in types or (  # x - x is NaN for inf and NaN
+                    number and type(x) is float and x - x != 0.0)):
+                raise Mismatch(f"expected {name}, got {_shown(x)}").inside(f".{key}")
+        for key, sub in nested:
+            x = v.get(key, _ABSENT)
+            if x is not _ABSENT:
                 try:
-                    return option(v)
+                    sub(x)
                 except Mismatch as e:
-                    errors.append(e)
-            # the most telling failure: one that got past the type check (it has a path)
-            raise max(errors, key=lambda e: len(e.path))
-        checks.append(check_any)
-    if is_record:
-        scalars = [(k, _PY[_bare(sub)], _bare(sub) == "number", _TYPES[_bare(sub)])
-                   for k, sub in schema.get("properties", {}).items() if _bare(sub)]
-        nested = [(k, compile_schema(sub)) for k, sub in schema.get("properties", {}).items()
-                  if not _bare(sub)]
-        required = list(schema.get("required", []))
+                    raise e.inside(f".{key}") from None
+    return check
 
-        def check_object(v):
-            if type(v) is not dict:
-                raise Mismatch(f"expected an object, got {_shown(v)}")
-            for key in required:
-                if key not in v:
-                    raise Mismatch("missing").inside(f".{key}")
-            for key, types, number, (ok, name) in scalars:
-                if key in v:
-                    x = v[key]
-                    if type(x) not in types or (number and not ok(x)):
-                        raise Mismatch(f"expected {name}, got {_shown(x)}").inside(f".{key}")
-            for key, check in nested:
-                if key in v:
-                    try:
-                        check(v[key])
-                    except Mismatch as e:
-                        raise e.inside(f".{key}") from None
-        checks.append(check_object)
+
+def _array(schema: dict) -> Check:
     lo, hi = schema.get("minItems"), schema.get("maxItems")
-    if lo is not None or hi is not None:
-        def check_length(v):
-            if (lo is not None and len(v) < lo) or (hi is not None and len(v) > hi):
-                want = f"{lo}" if lo == hi else f"{lo or 0}..{'' if hi is None else hi}"
-                raise Mismatch(f"expected {want} items, got {len(v)}")
-        checks.append(check_length)
-    if "items" in schema:
-        items = schema["items"]
-        item = compile_schema(items)
-        kind = _bare(items)
+    want = f"{lo}" if lo == hi else f"{lo or 0}..{'' if hi is None else hi}"
+    items = schema.get("items")
+    item = compile_schema(items) if items is not None else None
+    kind = _bare(items) if items is not None else None
+    types = _PY.get(kind)
 
-        def check_items(v):
-            if kind and set(map(type, v)) <= _PY[kind] and (kind != "number" or _finite(v)):
-                return   # the common case, at C speed
-            for i, x in enumerate(v):
-                try:
-                    item(x)
-                except Mismatch as e:
-                    raise e.inside(f"[{i}]") from None
-        checks.append(check_items)
-    if len(checks) == 1:
-        return checks[0]
-
-    def check_all(v):
-        for c in checks:
-            c(v)
-    return check_all
+    def check(v):
+        if type(v) is not list:
+            raise Mismatch(f"expected a list, got {_shown(v)}")
+        if (lo is not None and len(v) < lo) or (hi is not None and len(v) > hi):
+            raise Mismatch(f"expected {want} items, got {len(v)}")
+        if item is None or (types is not None and set(map(type, v)) <= types
+                            and (kind != "number" or _finite(v))):
+            return   # the common case, at C speed
+        for i, x in enumerate(v):
+            try:
+                item(x)
+            except Mismatch as e:
+                raise e.inside(f"[{i}]") from None
+    return check
