@@ -3,6 +3,7 @@ determinism over workers and Dask, resume, outputs."""
 
 import csv
 import json
+import os
 import re
 import shutil
 import signal
@@ -271,19 +272,40 @@ def test_kill_9_at_any_write_resumes_to_the_same_end(tmp_path):
     assert _outputs(d) == _outputs(ref)
 
 
+def _done(d) -> int:
+    """Generations in the checkpoint, -1 before there is one (it is replaced whole, so never
+    read half-written)."""
+    try:
+        return json.loads((d / "checkpoint.json").read_text())["next_generation"]
+    except FileNotFoundError:
+        return -1
+
+
 def test_kill_9_from_outside_at_several_moments(tmp_path):
     ref = tmp_path / "ref"
     run(TINY, ARENA, DET, ref, progress=False)
     d = tmp_path / "killed"
-    argv = ["evolve", *TINY_ARGS, "--generations", 3, "--out", d]
-    for delay in (0.0, 0.15, 0.3, 0.6):
+    argv = ["evolve", *TINY_ARGS, "--generations", 3, "--out", d, "--workers", 2]
+    for wait_for, delay in ((1, 0.0), (0, 0.0), (0, 0.15), (0, 0.3)):
         proc = subprocess.Popen([sys.executable, "-m", "khepera_s2r.cli", *map(str, argv)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while not (d / "checkpoint.json").exists() and proc.poll() is None:
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        while proc.poll() is None and _done(d) < wait_for:   # 1: the workers are busy
             time.sleep(0.005)
         time.sleep(delay)
         proc.kill()
         proc.wait()
+        # its pool's workers end with it (they would otherwise wait for work forever)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail("worker processes outlived the killed run")
         argv = ["evolve", "--resume", d, "--quiet", "--workers", 1]
     last = _cli(*argv)
     assert last.returncode == 0, last.stderr

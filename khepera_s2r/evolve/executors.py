@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing as mp
+import os
+import threading
+import time
 
 import numpy as np
 
@@ -34,7 +37,18 @@ def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
 
 def local_pool(workers: int) -> cf.Executor:
     """A process pool; 'spawn' so workers never inherit a PyBullet client or a lock."""
-    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    return cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                  initializer=_die_with, initargs=(os.getpid(),))
+
+
+def _die_with(parent: int) -> None:
+    """A worker whose parent was killed (kill -9 skips the pool's shutdown) would wait for work
+    forever: a watch thread ends it within a second."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def dask_executor(address: str):
