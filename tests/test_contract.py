@@ -75,6 +75,7 @@ BLOCKED_DEPLOY = textwrap.dedent('''
 
     REPLIES = {b"N": b"n,0,0,0,900,900,0,0,0", b"O": b"o,500,500,500,500,500,500,500,500",
                b"D": b"d", b"G": b"g", b"H": b"h,0,0", b"T": b"z,Command not found"}
+    speeds = [b"0", b"0"]
     master, slave = os.openpty()
     tty.setraw(slave)
 
@@ -87,12 +88,16 @@ BLOCKED_DEPLOY = textwrap.dedent('''
                 return
             while b"\\n" in buf:
                 line, buf = buf.split(b"\\n", 1)
-                os.write(master, REPLIES.get(line[:1], b"z,Protocol error") + b"\\r\\n")
+                if line[:1] == b"D":            # the speed read-back (E) answers the last D
+                    speeds[:] = line.split(b",")[1:]
+                reply = b"e," + b",".join(speeds) if line[:1] == b"E" else REPLIES.get(line[:1])
+                os.write(master, (reply or b"z,Protocol error") + b"\\r\\n")
     threading.Thread(target=peer, daemon=True).start()
-    res = deploy(Program.parse("(IOF TL MF)"), load_detectors(), os.ttyname(slave), None, 1.0,
+    res = deploy(Program.parse("(IOF TL MF)"), load_detectors(), os.ttyname(slave), 38400, 1.0,
                  0.1, sys.argv[1], {}, Arena(), echo=lambda *_: None)
     log = read_log(sys.argv[1])
     assert res["end"] == "finished" and len(log.steps) == res["steps"] >= 8, res
+    assert res["link"]["failures"] == 1, res     # only the tracker probe: this robot has none
     assert {s["action"] for s in log.steps} == {"TL"}   # something ahead: it turns
     assert "pybullet" not in sys.modules or sys.modules["pybullet"] is None
     print("ok", res["steps"])
