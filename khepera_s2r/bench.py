@@ -67,4 +67,7 @@ def run_benchmark(args) -> dict:
         print(f"paper-scale evolution (100 x 100 x 2000 = {steps:,} move steps, {args.workers} workers): "
               f"{wall:.0f} s wall, {steps / wall:,.0f} move steps/s, champion {champ['hits']} hits")
         out["evolve_s"] = wall
+    if getattr(args, "tracking", False):
+        from .camera.bench import tracking_benchmark
+        out["tracking_fps"] = tracking_benchmark()["frames_per_s"]
     return out

@@ -249,6 +249,94 @@ def cmd_review(args) -> None:
 
 
 
+# ---- overhead camera ---------------------------------------------------------------------------
+
+def cmd_markers(args) -> None:
+    from .camera.setup import load_tracking
+    from .camera.sheet import write_sheet
+
+    setup = load_tracking(args.tracking)
+    for path in write_sheet(setup, args.out):
+        print(f"wrote {path}: {len(setup.anchors)} fixed markers and the robot's, at true size")
+
+
+def cmd_film(args) -> None:
+    from .camera.film import film_chessboard, film_log
+    from .camera.model import load_rig
+    from .camera.setup import load_tracking
+
+    rig = load_rig(args.camera)
+    if args.chessboard:
+        if args.log:
+            raise KheperaError("film: give a LOG or --chessboard, not both")
+        res = film_chessboard(args.out, rig, args.seed, args.views)
+        print(f"filmed a chessboard at {res['frames']} poses with camera {rig.name} "
+              f"({rig.width}x{rig.height}) into {res['out']}")
+        return
+    if not args.log:
+        raise KheperaError("film: give a LOG.mcap to film, or --chessboard")
+    res = film_log(args.log, args.out, rig, load_tracking(args.tracking), args.seed, args.lead,
+                   seconds=args.seconds, progress=not args.quiet)
+    _json(res) if args.json else print(
+        f"filmed {res['frames']} frames ({rig.width}x{rig.height} at {rig.fps:g} fps, camera "
+        f"{rig.name}) into {res['out']}; the log's time zero is at video time {res['offset_s']:.3f} s")
+
+
+def cmd_track(args) -> None:
+    from .camera.model import load_lens
+
+    if args.calibrate_camera:
+        from .camera.calibrate import calibrate_camera
+        if args.video or args.into:
+            from .errors import InputError
+            raise InputError("--calibrate-camera", "takes the chessboard video only")
+        res = calibrate_camera(args.calibrate_camera, args.out)
+        _json(res) if args.json else print(
+            f"calibrated from {res['views']} chessboard views: fx {res['camera_matrix'][0][0]:.1f} "
+            f"fy {res['camera_matrix'][1][1]:.1f} px, rms {res['rms_px']:.3f} px; wrote {res['out']}")
+        return
+    from pathlib import Path
+
+    from .camera.merge import merge, write_track
+    from .camera.setup import load_tracking
+    from .camera.track import track_summary, track_video
+
+    from .errors import InputError
+
+    if not args.video:
+        raise InputError("track", "give a VIDEO (or --calibrate-camera CHESSBOARD_VIDEO)")
+    if Path(args.out).exists():
+        raise InputError(args.out, "already exists; refusing to overwrite it")
+    if args.into:   # fail on a wrong log before spending time on the video
+        from .logbook import read_log
+        kind = read_log(args.into).kind
+        if kind != "deploy":
+            raise InputError(args.into, f"is a {kind or 'unknown'} log, not a deploy")
+    setup = load_tracking(args.tracking)
+    lens = load_lens(args.camera) if args.camera else None
+    tr = track_video(args.video, setup, lens, progress=not args.quiet)
+    summary = track_summary(tr)
+    if args.into:
+        summary["merge"] = merge(args.into, tr, args.out, args.offset, str(args.video))
+    else:
+        write_track(tr, args.out)
+    if args.json:
+        _json(summary)
+        return
+    print(f"tracked {summary['tracked']} of {summary['frames']} frames "
+          f"({100 * summary['tracked_fraction']:.1f} %), median quality "
+          f"{summary['median_quality']:.2f}, camera moved {summary['camera_moves']} times")
+    m = summary.get("merge")
+    if m:
+        how = ("forced" if m["score"] is None else
+               f"correlation {m['score']:.2f}, margin {m['margin']:.2f} over {m['speed_source']}")
+        print(f"video clock: the log's time zero is at video time {m['offset_s']:.3f} s ({how})")
+        print(f"merged: {m['steps_with_pose']} of {m['steps']} steps with the tracked pose, "
+              f"{m['hits']} hits, {m['collisions']} collisions; wrote {m['out']}")
+    else:
+        print(f"wrote {args.out}")
+
+
 # ---- wiring ------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -378,11 +466,46 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--video", metavar="FILE.mp4", help="render a top-down video")
     sp.add_argument("--repair", metavar="OUT.mcap", help="write an indexed copy of what was recovered")
 
+    # overhead camera commands
+    sp = add("markers", cmd_markers, "print the ArUco markers of hardware/tracking.toml at true size")
+    sp.add_argument("--out", required=True, metavar="SHEET.png|pdf")
+    sp.add_argument("--tracking", help="marker set-up (default hardware/tracking.toml)")
+
+    sp = add("film", cmd_film, "film a logged run with a synthetic overhead camera (or a chessboard "
+             "for --calibrate-camera)")
+    sp.add_argument("log", nargs="?", metavar="LOG.mcap", help="a simulate or deploy log")
+    sp.add_argument("--out", required=True, metavar="VIDEO.mp4")
+    sp.add_argument("--camera", help="camera set-up: overhead (default), hd, tilted, or a JSON file")
+    sp.add_argument("--tracking", help="marker set-up (default hardware/tracking.toml)")
+    sp.add_argument("--seed", type=int, default=0, help="sensor noise")
+    sp.add_argument("--lead", type=float, default=1.0, help="seconds filmed before the log's first step")
+    sp.add_argument("--seconds", type=float, help="film only this much of the log")
+    sp.add_argument("--chessboard", action="store_true", help="film a chessboard at many poses instead")
+    sp.add_argument("--views", type=int, default=30, help="chessboard poses")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--json", action="store_true")
+
+    sp = add("track", cmd_track, "track the robot in an overhead video; merge it into a deploy log")
+    sp.add_argument("video", nargs="?", metavar="VIDEO")
+    sp.add_argument("--out", required=True, metavar="FILE",
+                    help="track.mcap, merged.mcap with --into, camera.json with --calibrate-camera")
+    sp.add_argument("--camera", metavar="camera.json", help="lens intrinsics (track --calibrate-camera)")
+    sp.add_argument("--tracking", help="marker set-up (default hardware/tracking.toml)")
+    sp.add_argument("--into", metavar="DEPLOY.mcap", help="write a copy of this deploy log with the tracked pose")
+    sp.add_argument("--offset", type=float, metavar="S",
+                    help="video time of the log's time zero, instead of aligning the clocks")
+    sp.add_argument("--calibrate-camera", metavar="CHESSBOARD_VIDEO",
+                    help="measure the lens from a chessboard video (9x6 inner corners, 25 mm squares)")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--json", action="store_true")
+
     sp = add("bench", cmd_bench, "measure simulator and evolution speed (robot move steps per second)")
     sp.add_argument("--steps", type=int, default=1000, help="move steps per robot")
     sp.add_argument("--robots", type=int, default=100, help="robots in the batched world")
     sp.add_argument("--evolve", action="store_true", help="also time a paper-scale evolution (minutes)")
     sp.add_argument("--workers", type=int, default=2, help="workers for --evolve")
+    sp.add_argument("--tracking", action="store_true",
+                    help="also time the overhead-camera tracker on a 640x480 video (frames/s)")
     return ap
 
 

@@ -11,6 +11,8 @@ Every run (a simulated life, an evolution, a deploy, a calibration recording) wr
     /events                  foxglove.Log: collisions, hits, overruns, link errors
     /khepera/generation      khepera_s2r.Generation, one per generation of an evolution
     /khepera/frame           khepera_s2r.Frame, one per sensor frame of a calibration recording
+    /khepera/track           khepera_s2r.Track, one per video frame of an overhead-camera track
+                             (with /tf arena -> khepera_tracked where the robot was seen)
 
 Crash tolerance: messages go into small zstd chunks that are closed and flushed whenever the log
 time has advanced by ``flush_interval_s`` (0.5 s; for a deploy log time is wall time), so a killed
@@ -47,13 +49,14 @@ try:  # the reader treats a chunk that fails to decompress as torn
 except ImportError:  # pragma: no cover
     ZstdError = McapError
 
-KINDS = ("simulate", "evolve", "deploy", "record")
+KINDS = ("simulate", "evolve", "deploy", "record", "track")
 ACTIONS = ("TL", "TR", "MF", "RM", "ST")
 METADATA_NAME = "khepera-s2r"
 MAGIC = b"\x89MCAP0\r\n"
 
 STEP, TF, ARENA, EVENTS, GENERATION, FRAME = (
     "/khepera/step", "/tf", "/arena", "/events", "/khepera/generation", "/khepera/frame")
+TRACK, TRACKED_FRAME = "/khepera/track", "khepera_tracked"
 
 ARENA_FRAME, ROBOT_FRAME = "arena", "khepera"
 LEVELS = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
@@ -121,6 +124,9 @@ SCHEMAS: dict[str, dict] = {
         median_fitness=_NUM, mean_hits=_NUM, best_hits=_NUM, mean_collisions=_NUM, seconds=_NUM),
     "khepera_s2r.Frame": _obj("khepera_s2r.Frame", t_ns=_INT, proximity=_EIGHT_INTS,
                               light=_EIGHT_INTS, label=_STR),
+    "khepera_s2r.Track": _obj("khepera_s2r.Track", t_ns=_INT, frame=_INT, tracked=_BOOL,
+                              pose=_POSE2D, quality=_NUM, anchors=_INT,
+                              reprojection_px=_null(_NUM), camera_moved=_BOOL),
     "foxglove.FrameTransform": _obj(
         "foxglove.FrameTransform", timestamp=_TIME, parent_frame_id=_STR, child_frame_id=_STR,
         translation=_VEC3, rotation=_QUAT),
@@ -131,7 +137,8 @@ SCHEMAS: dict[str, dict] = {
                          message=_STR, name=_STR, file=_STR, line=_INT),
 }
 TOPICS = {STEP: "khepera_s2r.Step", TF: "foxglove.FrameTransform", ARENA: "foxglove.SceneUpdate",
-          EVENTS: "foxglove.Log", GENERATION: "khepera_s2r.Generation", FRAME: "khepera_s2r.Frame"}
+          EVENTS: "foxglove.Log", GENERATION: "khepera_s2r.Generation", FRAME: "khepera_s2r.Frame",
+          TRACK: "khepera_s2r.Track"}
 
 
 def required_fields(schema_name: str) -> list[str]:
@@ -142,6 +149,7 @@ def required_fields(schema_name: str) -> list[str]:
 _STEP_FIELDS = [f for f in required_fields("khepera_s2r.Step") if f != "t_ns"]
 _GEN_FIELDS = required_fields("khepera_s2r.Generation")
 _FRAME_FIELDS = [f for f in required_fields("khepera_s2r.Frame") if f != "t_ns"]
+_TRACK_FIELDS = [f for f in required_fields("khepera_s2r.Track") if f != "t_ns"]
 
 
 # ---------------------------------------------------------------- message builders
@@ -230,9 +238,9 @@ def scene_update(t_ns: int, arena: dict) -> dict:
     return {"deletions": [], "entities": [described, robot]}
 
 
-def frame_transform(t_ns: int, pose: dict) -> dict:
+def frame_transform(t_ns: int, pose: dict, child: str = ROBOT_FRAME) -> dict:
     return {"timestamp": _stamp(t_ns), "parent_frame_id": ARENA_FRAME,
-            "child_frame_id": ROBOT_FRAME,
+            "child_frame_id": child,
             "translation": {"x": pose["x_m"], "y": pose["y_m"], "z": 0.0},
             "rotation": _pose3(0, 0, 0, math.radians(pose["heading_deg"]))["orientation"]}
 
@@ -346,6 +354,13 @@ class LogWriter:
         _missing(frame, _FRAME_FIELDS, "frame")
         self._add(FRAME, t_ns, {"t_ns": int(t_ns), **frame})
 
+    def write_track(self, t_ns: int, rec: dict) -> None:
+        """One video frame's track, and /tf arena -> khepera_tracked when the robot was seen."""
+        _missing(rec, _TRACK_FIELDS, "track")
+        self._add(TRACK, t_ns, {"t_ns": int(t_ns), **rec})
+        if rec["pose"]:
+            self._add(TF, t_ns, frame_transform(int(t_ns), rec["pose"], TRACKED_FRAME))
+
     # -- lifetime
     def close(self) -> None:
         """Write the summary and index, and close the file."""
@@ -375,6 +390,7 @@ class Log:
     events: list[dict] = field(default_factory=list)      # {t_ns, level, text, source}
     generations: list[dict] = field(default_factory=list)
     frames: list[dict] = field(default_factory=list)
+    tracks: list[dict] = field(default_factory=list)
     scenes: list[tuple[int, dict]] = field(default_factory=list)  # (t_ns, arena description)
     message_counts: dict[str, int] = field(default_factory=dict)
     start_ns: int | None = None
@@ -442,7 +458,7 @@ def read_log(path: str | Path) -> Log:
     counts: dict[str, int] = {}
     meta: dict[str, str] = {}
     log = Log(str(path), "", meta)
-    lists = {STEP: log.steps, GENERATION: log.generations, FRAME: log.frames}
+    lists = {STEP: log.steps, GENERATION: log.generations, FRAME: log.frames, TRACK: log.tracks}
     start = end = None
     footer = False
     for r in rec.records():
