@@ -256,8 +256,9 @@ def cmd_markers(args) -> None:
     from .camera.sheet import write_sheet
 
     setup = load_tracking(args.tracking)
-    for path in write_sheet(setup, args.out):
-        print(f"wrote {path}: {len(setup.anchors)} fixed markers and the robot's, at true size")
+    paths = write_sheet(setup, args.out)
+    print(f"wrote {', '.join(paths)}: {len(setup.anchors)} fixed markers and the robot's at true "
+          "size on A4 (print at 100 %)")
 
 
 def cmd_film(args) -> None:
@@ -287,7 +288,7 @@ def cmd_track(args) -> None:
 
     if args.calibrate_camera:
         from .camera.calibrate import calibrate_camera
-        if args.video or args.into:
+        if args.video or args.into or args.truth:
             from .errors import InputError
             raise InputError("--calibrate-camera", "takes the chessboard video only")
         res = calibrate_camera(args.calibrate_camera, args.out)
@@ -316,6 +317,10 @@ def cmd_track(args) -> None:
     lens = load_lens(args.camera) if args.camera else None
     tr = track_video(args.video, setup, lens, progress=not args.quiet)
     summary = track_summary(tr)
+    if args.truth:
+        from .camera.merge import compare
+        from .logbook import read_log
+        summary["truth"] = compare(tr, read_log(args.truth), args.offset)
     if args.into:
         summary["merge"] = merge(args.into, tr, args.out, args.offset, str(args.video))
     else:
@@ -326,6 +331,13 @@ def cmd_track(args) -> None:
     print(f"tracked {summary['tracked']} of {summary['frames']} frames "
           f"({100 * summary['tracked_fraction']:.1f} %), median quality "
           f"{summary['median_quality']:.2f}, camera moved {summary['camera_moves']} times")
+    c = summary.get("truth")
+    if c:
+        p, h = c["position_error_mm"], c["heading_error_deg"]
+        print(f"against {args.truth} ({c['frames_compared']} frames, log time zero at video time "
+              f"{c['offset_s']:.3f} s): position error median {p['median']:.2f} mm, p95 "
+              f"{p['p95']:.2f} mm, max {p['max']:.2f} mm; heading error median "
+              f"{h['median']:.2f} deg, p95 {h['p95']:.2f} deg")
     m = summary.get("merge")
     if m:
         how = ("forced" if m["score"] is None else
@@ -494,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--into", metavar="DEPLOY.mcap", help="write a copy of this deploy log with the tracked pose")
     sp.add_argument("--offset", type=float, metavar="S",
                     help="video time of the log's time zero, instead of aligning the clocks")
+    sp.add_argument("--truth", metavar="LOG.mcap",
+                    help="compare the track with this log's true pose (a filmed simulation)")
     sp.add_argument("--calibrate-camera", metavar="CHESSBOARD_VIDEO",
                     help="measure the lens from a chessboard video (9x6 inner corners, 25 mm squares)")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -320,6 +320,15 @@ def plot_logs(logs: list[Log], names: list[str], plots_dir: str | Path) -> list[
             ax.set_title(name)
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4)
         _savefig(fig, out_dir / "trajectory.png", out)
+        if n > 1:  # the paths over each other (a real run filmed and its simulation, say)
+            fig, ax = plt.subplots(figsize=(6, 6))
+            draw_arena(ax, with_steps[0][0].scene)
+            for log, name in with_steps:
+                xyh, source = poses(log)
+                ax.plot(xyh[:, 0], xyh[:, 1], lw=1.2, label=f"{name} ({source})")
+            ax.set(aspect="equal", title="paths", xlabel="x (m)", ylabel="y (m)")
+            ax.legend(fontsize=8)
+            _savefig(fig, out_dir / "paths.png", out)
 
     for log, name in zip(logs, names):
         if not log.generations:

@@ -138,6 +138,28 @@ def align(tr: Track, log) -> dict:
             "margin": float(scores[best] - runner_up), "speed_source": source}
 
 
+def compare(tr: Track, log, offset_s: float | None = None) -> dict:
+    """The track against a log's true pose (a filmed simulation): errors per tracked frame."""
+    from .film import log_poses, pose_at
+    if not any(s["true_pose"] for s in log.steps):
+        raise InputError(log.path, "has no true pose to compare the track with")
+    fit = align(tr, log) if offset_s is None else {"offset_s": float(offset_s)}
+    times, poses = log_poses(log)
+    t_log = tr.t_s - fit["offset_s"]
+    inside = (t_log >= times[0]) & (t_log <= times[-1])
+    ok = tr.tracked & inside
+    truth = pose_at(t_log[ok], times, poses)
+    err_mm = np.hypot(*(tr.pose[ok, :2] - truth[:, :2]).T) * 1000
+    err_deg = np.abs((tr.pose[ok, 2] - truth[:, 2] + 180) % 360 - 180)
+    return {"offset_s": fit["offset_s"], "frames_compared": int(ok.sum()),
+            "tracked_fraction": float(tr.tracked[inside].mean()) if inside.any() else 0.0,
+            "position_error_mm": {"median": float(np.median(err_mm)),
+                                  "p95": float(np.percentile(err_mm, 95)),
+                                  "max": float(err_mm.max())},
+            "heading_error_deg": {"median": float(np.median(err_deg)),
+                                  "p95": float(np.percentile(err_deg, 95))}}
+
+
 # ---------------------------------------------------------------- the new log
 
 def _box_distance(x: float, y: float, b: dict) -> float:

@@ -10,8 +10,13 @@ from ..errors import InputError
 from .setup import TrackingSetup, marker_image
 
 A4_MM = (210.0, 297.0)
-MARGIN_MM, GAP_MM, LABEL_MM = 15.0, 8.0, 9.0
+MARGIN_MM, LABEL_MM = 12.0, 9.0
 DPI = 300
+
+
+def _white(setup: TrackingSetup, size_mm: float) -> float:
+    """The white margin round a marker: one of its cells, as the detector needs."""
+    return size_mm / (setup.aruco_dictionary().markerSize + 2)
 
 
 def _items(setup: TrackingSetup) -> list[tuple[int, float, str]]:
@@ -23,12 +28,12 @@ def _items(setup: TrackingSetup) -> list[tuple[int, float, str]]:
     return out
 
 
-def _pages(items) -> list[list[tuple[float, float, tuple]]]:
+def _pages(setup, items) -> list[list[tuple[float, float, tuple]]]:
     """Shelf packing: (left, top) in mm per item, pages of A4."""
     pages, page = [], []
     x, y, row_h = MARGIN_MM, MARGIN_MM + 20, 0.0   # room for the title and the scale bar
     for it in items:
-        side = it[1] + 2 * GAP_MM                   # the white margin around the marker
+        side = it[1] + 2 * _white(setup, it[1])
         width, height = max(side, 60.0), side + LABEL_MM
         if width > A4_MM[0] - 2 * MARGIN_MM or height > A4_MM[1] - 2 * MARGIN_MM - 20:
             raise InputError("markers", f"marker {it[0]} ({it[1]:g} mm) does not fit on A4")
@@ -62,16 +67,17 @@ def _draw(setup: TrackingSetup, page, number: int, total: int):
                 color="black", lw=0.6)
     ax.text(MARGIN_MM + 103, bar_y + 2, "100 mm", fontsize=7, va="center")
     for left, top, (mid, size, label) in page:
-        side = size + 2 * GAP_MM
+        gap = _white(setup, size)
+        side = size + 2 * gap
         ax.add_patch(Rectangle((left, top), side, side, fill=False, ls=(0, (2, 2)), lw=0.4,
                                color="gray"))
         img = marker_image(setup, mid, 20)
-        x0, y0 = left + GAP_MM, top + GAP_MM
+        x0, y0 = left + gap, top + gap
         ax.imshow(img, cmap="gray", vmin=0, vmax=255, interpolation="nearest",
                   extent=(x0, x0 + size, y0 + size, y0))
         ax.text(left, top + side + 1.5, label, fontsize=6, va="top")
         if mid == setup.robot.marker.id:   # which way the robot's nose points
-            ax.add_patch(FancyArrow(x0 + size * 0.3, top + GAP_MM / 2, size * 0.4, 0, width=0.6,
+            ax.add_patch(FancyArrow(x0 + size * 0.3, top + gap / 2, size * 0.4, 0, width=0.6,
                                     head_width=2.5, head_length=3, color="black"))
     ax.set_aspect("auto")   # the page and the limits share A4's ratio: 1 unit = 1 mm
     ax.set(xlim=(0, A4_MM[0]), ylim=(A4_MM[1], 0))
@@ -85,7 +91,7 @@ def write_sheet(setup: TrackingSetup, out: str | Path) -> list[str]:
         raise InputError(out, "the sheet is a .png or a .pdf")
     if out.exists():
         raise InputError(out, "already exists; refusing to overwrite it")
-    pages = _pages(_items(setup))
+    pages = _pages(setup, _items(setup))
     written: list[str] = []
     if suffix == ".pdf":
         from matplotlib.backends.backend_pdf import PdfPages

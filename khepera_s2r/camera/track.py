@@ -58,7 +58,11 @@ def detector(setup: TrackingSetup):
 
 
 def open_video(path: str | Path):
+    import os
+
     import cv2
+    # FFmpeg's own complaints about a broken file would go to stderr beside our one line
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     if not Path(path).is_file():
         raise InputError(path, "no such video")
     cap = cv2.VideoCapture(str(path))

@@ -1,0 +1,351 @@
+"""The overhead camera, end to end with real OpenCV on real video files: simulated runs filmed by
+the synthetic camera in three set-ups (one steep and strongly distorted, one bumped mid-video),
+tracked and compared with the simulator's true pose; the video clock aligned to the log; a deploy
+to the fake robot filmed, tracked and merged, reviewed against the fake's tracker turret; the
+marker sheet; camera calibration from a filmed chessboard; bad input. Films are a few seconds
+long here; the minute-long ones the README quotes are slow-marked."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from khepera_s2r.camera import merge as merge_module
+from khepera_s2r.camera.calibrate import calibrate_camera
+from khepera_s2r.camera.film import Film, film_chessboard, film_log, log_poses, open_writer
+from khepera_s2r.camera.merge import align, compare, poses_at_steps
+from khepera_s2r.camera.model import RIGS, load_lens
+from khepera_s2r.camera.setup import load_tracking
+from khepera_s2r.camera.sheet import DPI
+from khepera_s2r.camera.track import track_video
+from khepera_s2r.control.perceptron import load_detectors
+from khepera_s2r.control.program import Program
+from khepera_s2r.deploy import deploy
+from khepera_s2r.errors import InputError
+from khepera_s2r.logbook import TF, TRACK, LogWriter, read_log
+from khepera_s2r.review import review
+from khepera_s2r.sim.arena import load_arena
+from khepera_s2r.simulate import simulate
+
+PROGRAMS = Path(__file__).resolve().parent.parent / "khepera_s2r" / "control" / "programs"
+LIGHT_SEEKER = PROGRAMS / "light_seeker.sexp"
+# Set-up -> (whether it is tracked with a calibrated camera.json, the film's lead in seconds).
+# "hd" has no distortion and is tracked on the plane homography alone.
+SETUPS = {"overhead": (True, 0.63), "hd": (False, 0.91), "tilted": (True, 1.13)}
+
+
+def cli(*args, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "khepera_s2r.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_bad_input(res: subprocess.CompletedProcess, *unwritten: Path) -> None:
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("khepera-s2r: error: "), res.stderr
+    for path in unwritten:
+        assert not Path(path).exists()
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return load_tracking()
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("camera")
+
+
+@pytest.fixture(scope="module")
+def sim_log(work) -> Path:
+    """A 4.5 s simulated life of the light seeker: drives, turns, reaches a lamp."""
+    path = work / "sim.mcap"
+    arena = load_arena("paper")
+    with LogWriter(path, "simulate", {"program": "light_seeker"}) as log:
+        simulate(Program.load(LIGHT_SEEKER), load_detectors(), arena, (0.45, 0.3, 60.0),
+                 np.random.SeedSequence(4), 45, 0.1, log)
+    return path
+
+
+@pytest.fixture(scope="module")
+def lenses(work) -> dict:
+    """camera.json per set-up, calibrated from a filmed chessboard (as a user would)."""
+    out = {}
+    for name, (calibrated, _) in SETUPS.items():
+        if calibrated:
+            video = work / f"{name}-chessboard.mp4"
+            film_chessboard(video, RIGS[name], seed=5, views=20)
+            calibrate_camera(video, work / f"{name}.json")
+            out[name] = work / f"{name}.json"
+    return out
+
+
+@pytest.fixture(scope="module")
+def films(work, sim_log, setup) -> dict:
+    out = {}
+    for name, (_, lead) in SETUPS.items():
+        video = work / f"{name}.mp4"
+        out[name] = film_log(sim_log, video, RIGS[name], setup, seed=7, lead_s=lead) | {
+            "video": video}
+    return out
+
+
+@pytest.fixture(scope="module")
+def tracks(films, lenses, setup) -> dict:
+    return {name: track_video(f["video"], setup, load_lens(lenses[name]) if name in lenses
+                              else None, progress=False) for name, f in films.items()}
+
+
+# --- the marker set-up ------------------------------------------------------------------------
+
+def test_the_default_setup(setup):
+    assert setup.dictionary == "DICT_4X4_50" and len(setup.anchors) >= 4
+    ids = [a.id for a in setup.anchors] + [setup.robot.marker.id]
+    assert len(set(ids)) == len(ids)
+    assert 0 < setup.robot.height_m < 0.1
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda t: t.replace("id = 1\n", "id = 0\n", 1), "anchor[1].id: marker 0 is also anchor[0]"),
+    (lambda t: t.replace("[robot]\nid = 10", "[robot]\nid = 3"), "robot.id: marker 3 is also"),
+    (lambda t: t.replace('"DICT_4X4_50"', '"DICT_9X9"'), "dictionary"),
+    (lambda t: t.replace("size_m = 0.05\nheight_m", "size_m = -1\nheight_m"), "robot.size_m"),
+    (lambda t: t.replace("height_m = 0.04", "height_m = 0.04\ncolour = 1"), "robot.colour"),
+])
+def test_a_bad_tracking_toml_names_file_and_field(tmp_path, edit, field):
+    src = Path(load_tracking().source).read_text()
+    bad = tmp_path / "tracking.toml"
+    bad.write_text(edit(src))
+    with pytest.raises(InputError) as e:
+        load_tracking(bad)
+    assert str(bad) in str(e.value) and field in str(e.value)
+
+
+def test_fewer_than_four_anchors_are_refused(tmp_path):
+    src = Path(load_tracking().source).read_text()
+    head, *anchors = src.split("[[anchor]]")
+    last = anchors[-1][anchors[-1].index("#"):]   # keep the [robot] table
+    bad = tmp_path / "three.toml"
+    bad.write_text(head + "[[anchor]]" + "[[anchor]]".join(anchors[:3]) + "\n" + last)
+    with pytest.raises(InputError, match="at least 4"):
+        load_tracking(bad)
+
+
+def test_the_marker_sheet_is_true_size(tmp_path, setup):
+    png, pdf = tmp_path / "sheet.png", tmp_path / "sheet.pdf"
+    assert cli("markers", "--out", png).returncode == 0
+    assert cli("markers", "--out", pdf).returncode == 0
+    assert pdf.read_bytes().startswith(b"%PDF")
+    found = {}
+    for page in sorted(tmp_path.glob("sheet*.png")):   # one PNG per A4 page
+        img = cv2.imread(str(page), cv2.IMREAD_GRAYSCALE)
+        assert img.shape == pytest.approx((297 / 25.4 * DPI, 210 / 25.4 * DPI), abs=1)
+        corners, ids, _ = cv2.aruco.ArucoDetector(setup.aruco_dictionary()).detectMarkers(img)
+        found |= {int(i): c.reshape(4, 2) for i, c in zip(ids.ravel(), corners)}
+    sizes = {a.id: a.size_m for a in setup.anchors} | {setup.robot.marker.id: setup.robot.marker.size_m}
+    assert set(found) == set(sizes)
+    for i, c in found.items():   # printed at 100 %, each black square is its size_m
+        side_mm = np.linalg.norm(c - np.roll(c, -1, axis=0), axis=1).mean() / DPI * 25.4
+        assert side_mm == pytest.approx(sizes[i] * 1000, rel=0.01)
+    assert_bad_input(cli("markers", "--out", png))   # never replaced
+
+
+# --- calibration -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["overhead", "tilted"])
+def test_calibration_recovers_the_lens(lenses, name):
+    got, true = load_lens(lenses[name]), RIGS[name].lens()
+    assert got.rms_px < 0.3
+    assert got.K[0, 0] == pytest.approx(true.K[0, 0], rel=0.01)
+    assert got.K[1, 1] == pytest.approx(true.K[1, 1], rel=0.01)
+    assert got.K[:2, 2] == pytest.approx(true.K[:2, 2], abs=3)
+    # the distortion it measures moves pixels as the true one does, over the whole frame
+    u, v = np.meshgrid(np.linspace(0, true.width - 1, 9), np.linspace(0, true.height - 1, 7))
+    px = np.stack([u.ravel(), v.ravel()], axis=1)
+    assert np.abs(got.undistort(px) - true.undistort(px)).max() < 1.5
+
+
+# --- tracking films of simulated runs ----------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(SETUPS))
+def test_tracking_matches_the_simulators_true_pose(tracks, films, sim_log, name):
+    tr = tracks[name]
+    c = compare(tr, read_log(sim_log), films[name]["offset_s"])
+    assert c["tracked_fraction"] >= 0.98
+    assert c["frames_compared"] >= 0.98 * 4.4 * RIGS[name].fps
+    assert c["position_error_mm"]["median"] <= 3.0
+    assert c["position_error_mm"]["p95"] <= 8.0
+    assert c["heading_error_deg"]["median"] <= 2.0
+
+
+@pytest.mark.parametrize("name", list(SETUPS))
+def test_the_video_clock_is_found_within_a_frame(tracks, films, sim_log, name):
+    fit = align(tracks[name], read_log(sim_log))
+    assert abs(fit["offset_s"] - films[name]["offset_s"]) < 1 / RIGS[name].fps
+    assert fit["score"] > 0.8 and fit["margin"] > 0.1
+
+
+def test_a_nudged_camera_is_refitted(tracks, films, sim_log):
+    tr, rig = tracks["hd"], RIGS["hd"]
+    moves = np.flatnonzero(tr.moved)
+    assert list(moves) == [math.ceil(rig.nudge.at_s * rig.fps)]
+    after = tr.t_s >= rig.nudge.at_s      # the pose stays right after the bump
+    c = compare(tr, read_log(sim_log), films["hd"]["offset_s"])
+    assert c["position_error_mm"]["max"] < 8.0 and after.sum() > 10
+
+
+def test_parallax_is_corrected(films, lenses, setup, sim_log, tmp_path):
+    """Tracked as if the marker lay on the floor, the steep camera is centimetres off."""
+    flat = load_tracking(setup.source)
+    from dataclasses import replace
+    flat = replace(flat, robot=replace(flat.robot, height_m=0.0))
+    tr = track_video(films["tilted"]["video"], flat, load_lens(lenses["tilted"]), progress=False)
+    c = compare(tr, read_log(sim_log), films["tilted"]["offset_s"])
+    assert c["position_error_mm"]["median"] > 10
+
+
+def test_the_track_log(tracks, films, work):
+    out = work / "track.mcap"
+    res = cli("track", films["hd"]["video"], "--out", out, "--json", "--quiet")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    log = read_log(out)
+    assert log.kind == "track" and summary["frames"] == len(log.tracks) == len(tracks["hd"].t_s)
+    tracked = [t for t in log.tracks if t["tracked"]]
+    assert log.message_counts[TRACK] == len(log.tracks) and log.message_counts[TF] == len(tracked)
+    assert all(t["pose"] is None and t["quality"] == 0 for t in log.tracks if not t["tracked"])
+    assert all(0 < t["quality"] <= 1 and t["anchors"] >= 4 for t in tracked)
+    assert [t["frame"] for t in log.tracks] == list(range(len(log.tracks)))
+    assert sum(t["camera_moved"] for t in log.tracks) == 1
+    assert_bad_input(cli("track", films["hd"]["video"], "--out", out))   # never replaced
+
+
+def test_frames_without_the_robot_are_lost_not_invented(work, sim_log, setup):
+    """The robot is lifted out of view for 12 frames: those are lost, and steps in the gap get
+    no pose."""
+    rig = RIGS["overhead"]
+    times, poses = log_poses(read_log(sim_log))
+    film = Film(rig, setup, read_log(sim_log).scene, seed=1)
+    video = work / "lifted.mp4"
+    writer = open_writer(video, rig.fps, (rig.width, rig.height))
+    gone = range(30, 42)
+    for i in range(60):
+        pose = np.array([[9.0, 9.0, 0.0]]) if i in gone else np.array([poses[i * 4 // 10]])
+        writer.write(film.frame(i / rig.fps, pose))
+    writer.release()
+    tr = track_video(video, setup, rig.lens(), progress=False)
+    assert not tr.tracked[list(gone)].any()
+    assert tr.tracked[[i for i in range(60) if i not in gone]].all()
+    got = poses_at_steps(tr, np.array([28.5, 31.0, 36.0, 41.5, 43.0]) / rig.fps)
+    assert got[0] is not None and got[-1] is not None
+    assert got[1] is None and got[2] is None and got[3] is None
+
+
+# --- a deploy to the fake robot, filmed, tracked and merged ------------------------------------
+
+def test_a_filmed_deploy_merges_into_a_log_review_agrees_with(work, lenses, setup):
+    dep = work / "deploy.mcap"
+    res = deploy(Program.load(LIGHT_SEEKER), load_detectors(),
+                 "khepera-sim://?seed=1&pose=0.6,0.35,-45", None, 7.0, 0.1, dep,
+                 {"perceptrons": "default"}, load_arena("paper"), 1, echo=lambda *_: None)
+    assert res["end"] == "finished"
+    before = hashlib.sha256(dep.read_bytes()).hexdigest()
+    video = work / "deploy.mp4"
+    filmed = film_log(dep, video, RIGS["overhead"], setup, seed=9, lead_s=1.37)
+    merged = work / "merged.mcap"
+    out = cli("track", video, "--camera", lenses["overhead"], "--into", dep, "--out", merged,
+              "--json")
+    assert out.returncode == 0, out.stderr
+    m = json.loads(out.stdout)["merge"]
+    assert abs(m["offset_s"] - filmed["offset_s"]) < 1 / RIGS["overhead"].fps
+    assert hashlib.sha256(dep.read_bytes()).hexdigest() == before   # the deploy log untouched
+    real, turret = (review([str(p)])["logs"][0] for p in (merged, dep))
+    assert turret["hits"] >= 1 and real["hits"] == turret["hits"]
+    assert real["control_steps"] == turret["control_steps"] and real["true_pose_known"]
+    a, b = read_log(dep), read_log(merged)
+    assert b.metadata["truth"] == "overhead camera" and b.kind == "deploy"
+    gaps = [np.hypot(s["true_pose"]["x_m"] - t["true_pose"]["x_m"],
+                     s["true_pose"]["y_m"] - t["true_pose"]["y_m"])
+            for s, t in zip(a.steps, b.steps)]
+    assert max(gaps) < 0.01   # every step has a tracked pose, within 1 cm of the turret's
+    assert abs(real["distance_to_lamp_m"]["min"] - turret["distance_to_lamp_m"]["min"]) < 0.01
+    plots = work / "plots"
+    assert cli("review", merged, dep, "--plots", plots).returncode == 0
+    assert (plots / "paths.png").is_file()
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+def _frames_video(path: Path, frames) -> Path:
+    w = open_writer(path, 25, (frames[0].shape[1], frames[0].shape[0]))
+    for f in frames:
+        w.write(f)
+    w.release()
+    return path
+
+
+def test_bad_input_is_one_line_exit_2_and_nothing_written(work, tmp_path, sim_log, films, setup):
+    out = tmp_path / "out.mcap"
+    text = tmp_path / "notes.mp4"
+    text.write_text("not a video\n")
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    blank = _frames_video(tmp_path / "blank.mp4", [np.full((480, 640, 3), 128, np.uint8)] * 10)
+    rig = RIGS["overhead"]
+    film = Film(rig, setup, read_log(sim_log).scene)
+    nobody = _frames_video(tmp_path / "nobody.mp4",
+                           [film.frame(i / 25, np.array([[9.0, 9.0, 0.0]])) for i in range(10)])
+    for video in (text, empty, tmp_path / "missing.mp4", blank, nobody):
+        assert_bad_input(cli("track", video, "--out", out), out)
+    dup = tmp_path / "dup.toml"
+    dup.write_text(Path(setup.source).read_text().replace("id = 1\n", "id = 0\n", 1))
+    video = films["overhead"]["video"]
+    assert_bad_input(cli("track", video, "--tracking", dup, "--out", out), out)
+    assert_bad_input(cli("markers", "--tracking", dup, "--out", tmp_path / "s.png"),
+                     tmp_path / "s.png")
+    assert_bad_input(cli("track", video, "--into", sim_log, "--out", out), out)   # not a deploy
+    wrong = tmp_path / "wrong.json"
+    wrong.write_text(json.dumps(RIGS["hd"].lens().to_json()))   # another camera's size
+    assert_bad_input(cli("track", video, "--camera", wrong, "--out", out), out)
+    assert_bad_input(cli("track", "--calibrate-camera", blank, "--out", tmp_path / "c.json"),
+                     tmp_path / "c.json")
+    assert_bad_input(cli("film", tmp_path / "missing.mcap", "--out", tmp_path / "f.mp4"),
+                     tmp_path / "f.mp4")
+    assert_bad_input(cli("film", sim_log, "--camera", "nosuch", "--out", tmp_path / "f.mp4"),
+                     tmp_path / "f.mp4")
+
+
+# --- what the camera package stands on -------------------------------------------------------
+
+def test_the_camera_package_runs_without_pybullet():
+    code = ("import sys; import khepera_s2r.camera.film, khepera_s2r.camera.track, "
+            "khepera_s2r.camera.merge, khepera_s2r.camera.calibrate, khepera_s2r.camera.sheet, "
+            "khepera_s2r.camera.bench; print('pybullet' in sys.modules)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.stdout.strip() == "False", res.stderr
+
+
+def test_hits_follow_the_simulators_rule():
+    from khepera_s2r.sim import world
+    assert merge_module.HIT_RADIUS_M == world.HIT_RADIUS_M
+    assert merge_module.REARM_RADIUS_M == world.REARM_RADIUS_M
+
+
+def test_films_are_seeded(work, sim_log, setup):
+    a, b = (film_log(sim_log, work / f"seeded-{k}.mp4", RIGS["overhead"], setup, seed=3,
+                     seconds=0.4) for k in range(2))
+    frames = []
+    for res in (a, b):
+        cap = cv2.VideoCapture(res["out"])
+        frames.append([cap.read()[1] for _ in range(res["frames"])])
+        cap.release()
+    assert all(np.array_equal(x, y) for x, y in zip(*frames))
