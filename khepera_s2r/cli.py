@@ -325,6 +325,11 @@ def cmd_track(args) -> None:
         summary["merge"] = merge(args.into, tr, args.out, args.offset, str(args.video))
     else:
         write_track(tr, args.out)
+    if args.picture:
+        from .camera.track import picture
+        summary["picture"] = args.picture
+        summary["picture_frame"] = picture(args.video, tr, setup, lens, args.picture,
+                                           args.picture_frame)
     if args.json:
         _json(summary)
         return
@@ -347,6 +352,8 @@ def cmd_track(args) -> None:
               f"{m['hits']} hits, {m['collisions']} collisions; wrote {m['out']}")
     else:
         print(f"wrote {args.out}")
+    if args.picture:
+        print(f"picture of frame {summary['picture_frame']}: {args.picture}")
 
 
 # ---- wiring ------------------------------------------------------------------------------------
@@ -508,6 +515,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="video time of the log's time zero, instead of aligning the clocks")
     sp.add_argument("--truth", metavar="LOG.mcap",
                     help="compare the track with this log's true pose (a filmed simulation)")
+    sp.add_argument("--picture", metavar="FRAME.png", help="draw what the tracker saw in one frame")
+    sp.add_argument("--picture-frame", type=int, metavar="N", help="which frame (default: two thirds in)")
     sp.add_argument("--calibrate-camera", metavar="CHESSBOARD_VIDEO",
                     help="measure the lens from a chessboard video (9x6 inner corners, 25 mm squares)")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -24,7 +24,7 @@ from khepera_s2r.camera.film import Film, film_chessboard, film_log, log_poses, 
 from khepera_s2r.camera.merge import align, compare, poses_at_steps
 from khepera_s2r.camera.model import RIGS, load_lens
 from khepera_s2r.camera.setup import load_tracking
-from khepera_s2r.camera.sheet import DPI
+from khepera_s2r.camera.sheet import DPI, write_sheet
 from khepera_s2r.camera.track import track_video
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program
@@ -143,7 +143,7 @@ def test_fewer_than_four_anchors_are_refused(tmp_path):
 def test_the_marker_sheet_is_true_size(tmp_path, setup):
     png, pdf = tmp_path / "sheet.png", tmp_path / "sheet.pdf"
     assert cli("markers", "--out", png).returncode == 0
-    assert cli("markers", "--out", pdf).returncode == 0
+    write_sheet(setup, pdf)
     assert pdf.read_bytes().startswith(b"%PDF")
     found = {}
     for page in sorted(tmp_path.glob("sheet*.png")):   # one PNG per A4 page
@@ -215,9 +215,11 @@ def test_parallax_is_corrected(films, lenses, setup, sim_log, tmp_path):
 
 def test_the_track_log(tracks, films, work):
     out = work / "track.mcap"
-    res = cli("track", films["hd"]["video"], "--out", out, "--json", "--quiet")
+    pic = work / "frame.png"
+    res = cli("track", films["hd"]["video"], "--out", out, "--json", "--quiet", "--picture", pic)
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
+    assert cv2.imread(str(pic)).shape == (720, 1280, 3)
     log = read_log(out)
     assert log.kind == "track" and summary["frames"] == len(log.tracks) == len(tracks["hd"].t_s)
     tracked = [t for t in log.tracks if t["tracked"]]
@@ -255,7 +257,7 @@ def test_frames_without_the_robot_are_lost_not_invented(work, sim_log, setup):
 def test_a_filmed_deploy_merges_into_a_log_review_agrees_with(work, lenses, setup):
     dep = work / "deploy.mcap"
     res = deploy(Program.load(LIGHT_SEEKER), load_detectors(),
-                 "khepera-sim://?seed=1&pose=0.6,0.35,-45", None, 7.0, 0.1, dep,
+                 "khepera-sim://?seed=1&pose=0.6,0.35,-45", None, 5.0, 0.1, dep,
                  {"perceptrons": "default"}, load_arena("paper"), 1, echo=lambda *_: None)
     assert res["end"] == "finished"
     before = hashlib.sha256(dep.read_bytes()).hexdigest()

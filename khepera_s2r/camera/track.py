@@ -26,6 +26,7 @@ from .setup import TrackingSetup
 
 MOVED_PX = 1.5          # anchors that jump this far (mean corner shift): the camera moved
 AVERAGE_FRAMES = 100    # the anchors' corners are averaged over at most this many frames
+REFIT_EVERY = 10        # ... and the plane re-fitted to the average every this many frames
 MIN_QUALITY = 0.3       # below this the robot's marker is too misshapen to trust: lost
 MIN_TILT_DEG = 6.0      # below this a homography cannot tell its focal length
 
@@ -51,8 +52,9 @@ class Track:
 def detector(setup: TrackingSetup):
     import cv2
     p = cv2.aruco.DetectorParameters()
-    p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    p.cornerRefinementWinSize = 3
+    # Lines fitted to the marker's contour: on markers of 20 pixels the sub-pixel corner search
+    # is pulled by the inner cells (about 1 degree of heading); the contour fit is not.
+    p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_CONTOUR
     p.minMarkerPerimeterRate = 0.02
     return cv2.aruco.ArucoDetector(setup.aruco_dictionary(), p)
 
@@ -167,6 +169,8 @@ class Tracker:
             for i, c in seen.items():
                 self.ref[i] = (self.ref[i] * n + c) / (n + 1) if i in self.ref else c.copy()
             self.count += 1
+            if self.count > REFIT_EVERY and self.count % REFIT_EVERY and self.H is not None:
+                return False   # a still camera: the average hardly changes from frame to frame
         ids = sorted(self.ref)
         img = self._ideal(np.concatenate([self.ref[i] for i in ids]))
         obj = np.concatenate([self.world[i] for i in ids])
@@ -329,3 +333,57 @@ def track_summary(tr: Track) -> dict:
             "median_quality": float(np.median(tr.quality[ok])) if ok.any() else 0.0,
             "median_reprojection_px": float(np.nanmedian(tr.reprojection_px))
             if np.isfinite(tr.reprojection_px).any() else None} | tr.info
+
+
+def picture(video: str | Path, tr: Track, setup: TrackingSetup, lens: Lens | None,
+            out: str | Path, frame: int | None = None) -> int:
+    """One frame with what the tracker saw: the markers it found (fixed: green, robot: red),
+    the tracked path so far drawn on the floor and the robot's pose. Returns the frame drawn."""
+    import cv2
+    ok = np.flatnonzero(tr.tracked)
+    i = int(ok[len(ok) * 2 // 3]) if frame is None else frame
+    if not 0 <= i < len(tr.t_s):
+        raise InputError("--picture-frame", f"the video has frames 0..{len(tr.t_s) - 1}")
+    cap, img, _, _ = open_video(video)
+    cap.set(cv2.CAP_PROP_POS_FRAMES, i)
+    got, img = cap.read()
+    cap.release()
+    if not got:
+        raise InputError(video, f"cannot read frame {i}")
+    tracker = Tracker(setup, lens, tr.size)
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    tracker.observe(gray)
+    seen = tracker._detect(gray)
+    if tracker.H is None:
+        raise InputError(video, f"frame {i} does not show 4 fixed markers")
+    for mid, c in seen.items():
+        colour = (0, 0, 255) if mid == setup.robot.marker.id else (0, 200, 0)
+        cv2.polylines(img, [np.round(c * 4).astype(np.int32)], True, colour, 2, cv2.LINE_AA, 2)
+
+    def to_image(xy: np.ndarray) -> np.ndarray:
+        ideal = cv2.perspectiveTransform(xy.reshape(-1, 1, 2).astype(np.float64), tracker.H)
+        if not lens or not np.any(lens.dist):
+            return ideal.reshape(-1, 2)
+        rays = np.concatenate([np.linalg.solve(lens.K, np.vstack([ideal.reshape(-1, 2).T,
+                                                                   np.ones(len(xy))])).T], 0)
+        px, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), lens.K, lens.dist)
+        return px.reshape(-1, 2)
+
+    path = tr.pose[: i + 1][tr.tracked[: i + 1]]
+    if len(path) > 1:
+        cv2.polylines(img, [np.round(to_image(path[:, :2]) * 4).astype(np.int32)], False,
+                      (255, 160, 0), 2, cv2.LINE_AA, 2)
+    if tr.tracked[i]:
+        x, y, h = tr.pose[i]
+        a = math.radians(h)
+        ends = to_image(np.array([[x, y], [x + 0.06 * math.cos(a), y + 0.06 * math.sin(a)]]))
+        p0, p1 = (tuple(np.round(e).astype(int)) for e in ends)
+        cv2.arrowedLine(img, p0, p1, (0, 0, 255), 2, cv2.LINE_AA, tipLength=0.3)
+        cv2.putText(img, f"frame {i}  x={x:.3f} m  y={y:.3f} m  heading={h:.1f} deg  "
+                    f"quality {tr.quality[i]:.2f}", (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+    if Path(out).exists():
+        raise InputError(out, "already exists; refusing to overwrite it")
+    if not cv2.imwrite(str(out), img):
+        raise InputError(out, "cannot write this picture (a .png?)")
+    return i
