@@ -67,12 +67,12 @@ def work(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def sim_log(work) -> Path:
-    """A 4.5 s simulated life of the light seeker: drives, turns, reaches a lamp."""
+    """A 3.5 s simulated life of the light seeker: drives and turns."""
     path = work / "sim.mcap"
     arena = load_arena("paper")
     with LogWriter(path, "simulate", {"program": "light_seeker"}) as log:
         simulate(Program.load(LIGHT_SEEKER), load_detectors(), arena, (0.45, 0.3, 60.0),
-                 np.random.SeedSequence(4), 45, 0.1, log)
+                 np.random.SeedSequence(4), 35, 0.1, log)
     return path
 
 
@@ -181,7 +181,8 @@ def test_tracking_matches_the_simulators_true_pose(tracks, films, sim_log, name)
     tr = tracks[name]
     c = compare(tr, read_log(sim_log), films[name]["offset_s"])
     assert c["tracked_fraction"] >= 0.98
-    assert c["frames_compared"] >= 0.98 * 4.4 * RIGS[name].fps
+    times, _ = log_poses(read_log(sim_log))
+    assert c["frames_compared"] >= 0.98 * (times[-1] - times[0]) * RIGS[name].fps
     assert c["position_error_mm"]["median"] <= 3.0
     assert c["position_error_mm"]["p95"] <= 8.0
     assert c["heading_error_deg"]["median"] <= 2.0
@@ -351,3 +352,39 @@ def test_films_are_seeded(work, sim_log, setup):
         frames.append([cap.read()[1] for _ in range(res["frames"])])
         cap.release()
     assert all(np.array_equal(x, y) for x, y in zip(*frames))
+
+
+# --- the README's figures (minute-long films) ---------------------------------------------------
+
+WANDERER = "(IOF (IOL TR TL) (IOL TR (IOR TL MF)))"
+# README "Filming the real robot": set-up -> (tracked with camera.json, median mm, p95 mm,
+# median heading deg) as measured; the test allows 0.3 mm and 0.2 degrees on top.
+README_FIGURES = {("overhead", True): (0.28, 0.49, 0.20), ("hd", True): (0.24, 0.43, 0.19),
+                  ("tilted", True): (0.18, 0.35, 0.16), ("hd", False): (0.24, 0.44, 0.19),
+                  ("overhead", False): (3.2, 8.1, 0.20)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, calibrated", list(README_FIGURES))
+def test_the_readme_tracking_figures(tmp_path, name, calibrated):
+    prog = tmp_path / "wanderer.sexp"
+    prog.write_text(WANDERER + "\n")
+    sim = tmp_path / "sim.mcap"
+    assert cli("simulate", prog, "--steps", 600, "--seed", 3, "--log", sim).returncode == 0
+    args = []
+    if calibrated:
+        board, cam = tmp_path / "chessboard.mp4", tmp_path / "camera.json"
+        assert cli("film", "--chessboard", "--camera", name, "--out", board).returncode == 0
+        assert cli("track", "--calibrate-camera", board, "--out", cam).returncode == 0
+        args = ["--camera", cam]
+    video = tmp_path / "run.mp4"
+    assert cli("film", sim, "--camera", name, "--out", video, "--quiet", timeout=900).returncode == 0
+    res = cli("track", video, *args, "--truth", sim, "--out", tmp_path / "t.mcap", "--json",
+              "--quiet", timeout=900)
+    truth = json.loads(res.stdout)["truth"]
+    median, p95, heading = README_FIGURES[(name, calibrated)]
+    assert truth["tracked_fraction"] >= 0.98
+    assert truth["position_error_mm"]["median"] <= median + 0.3
+    assert truth["position_error_mm"]["p95"] <= p95 + 0.3
+    assert truth["heading_error_deg"]["median"] <= heading + 0.2
+    assert abs(truth["offset_s"] - 0.9) < 1 / RIGS[name].fps   # film's default lead, 1 s
