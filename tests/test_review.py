@@ -64,7 +64,7 @@ def test_several_logs_side_by_side_with_plots_and_video(tmp_path):
     assert next(r for r in rows if r.startswith("control steps")).split()[2:] == ["90", "70"]
     names = {p.split("/")[-1] for p in result["plots"]}
     assert names == {"trial0_sensors.png", "trial0_commands.png", "trial1_sensors.png",
-                     "trial1_commands.png", "distance.png", "trajectory.png"}
+                     "trial1_commands.png", "distance.png", "trajectory.png", "paths.png"}
     for p in result["plots"]:
         img = cv2.imread(p)
         assert img is not None and img.shape[0] > 200 and img.std() > 5
