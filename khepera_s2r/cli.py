@@ -266,16 +266,18 @@ def cmd_film(args) -> None:
     from .camera.model import load_rig
     from .camera.setup import load_tracking
 
+    from .errors import InputError
+
     rig = load_rig(args.camera)
     if args.chessboard:
         if args.log:
-            raise KheperaError("film: give a LOG or --chessboard, not both")
+            raise InputError("film", "give a LOG or --chessboard, not both")
         res = film_chessboard(args.out, rig, args.seed, args.views)
         print(f"filmed a chessboard at {res['frames']} poses with camera {rig.name} "
               f"({rig.width}x{rig.height}) into {res['out']}")
         return
     if not args.log:
-        raise KheperaError("film: give a LOG.mcap to film, or --chessboard")
+        raise InputError("film", "give a LOG.mcap to film, or --chessboard")
     res = film_log(args.log, args.out, rig, load_tracking(args.tracking), args.seed, args.lead,
                    seconds=args.seconds, progress=not args.quiet)
     _json(res) if args.json else print(
