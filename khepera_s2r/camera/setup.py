@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
 from ..files import Fields, load_toml
 from ..paths import HARDWARE, data_file
 
@@ -102,7 +101,3 @@ def marker_image(setup: TrackingSetup, marker_id: int, cell_px: int) -> np.ndarr
     cells = d.markerSize + 2
     return cv2.aruco.generateImageMarker(d, marker_id, cells * cell_px)
 
-
-def check_video_path(path: str | Path, what: str = "video") -> None:
-    if not Path(path).is_file():
-        raise InputError(path, f"no such {what}")

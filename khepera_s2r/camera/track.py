@@ -1,13 +1,15 @@
 """``khepera-s2r track``: the robot's true pose in every frame of an overhead video.
 
 Per frame: the fixed markers give the arena plane (a homography, fitted to their corners averaged
-over the frames since the camera last moved, and fitted afresh when they jump), and the camera's
-centre C (from the homography decomposed with the lens's camera matrix, or without camera.json
-with a focal length estimated from the homography itself). The robot's marker is ``height_m``
-above the floor: mapped through the floor homography its corners land where the camera's rays
-through them meet the floor, scaled by k = Cz / (Cz - h) about the camera's foot, so the tracker
-undoes that (parallax). Without camera.json k comes from the marker's apparent size (the median
-over the video), which needs no focal length.
+over the frames since the camera last moved, and fitted afresh when they jump) and the camera's
+centre C (the homography decomposed with the lens's camera matrix; without camera.json with a
+focal length estimated from the homography itself). The robot's marker is ``height_m`` above the
+floor: mapped through the floor homography its corners land where the camera's rays through them
+meet the floor, scaled by k = Cz / (Cz - h) about the camera's foot, and the tracker undoes that
+(parallax). A camera looking nearly straight down tells no focal length; without camera.json k
+then comes from the marker's apparent size (the median over the video). The detector finds corners
+a fraction of a pixel inside each black square; the fixed markers measure by how much, and the
+robot's corners are pushed out by as much.
 
 Markers are searched near where they were last seen and in the whole frame only when that fails,
 which is what makes a 640x480 video track at over 100 frames a second on one core."""
