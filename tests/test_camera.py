@@ -281,6 +281,13 @@ def test_a_filmed_deploy_merges_into_a_log_review_agrees_with(work, lenses, setu
             for s, t in zip(a.steps, b.steps)]
     assert max(gaps) < 0.01   # every step has a tracked pose, within 1 cm of the turret's
     assert abs(real["distance_to_lamp_m"]["min"] - turret["distance_to_lamp_m"]["min"]) < 0.01
+    # a real robot's log without odometry: the wheel commands give the clock as well
+    tr = track_video(video, setup, load_lens(lenses["overhead"]), progress=False)
+    for s in a.steps:
+        s["odometry"] = None
+    fit = align(tr, a)
+    assert fit["speed_source"] == "commands"
+    assert abs(fit["offset_s"] - filmed["offset_s"]) < 1 / RIGS["overhead"].fps
     plots = work / "plots"
     assert cli("review", merged, dep, "--plots", plots).returncode == 0
     assert (plots / "paths.png").is_file()

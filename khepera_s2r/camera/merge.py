@@ -86,7 +86,7 @@ def _log_speeds(log) -> tuple[np.ndarray, np.ndarray, str]:
     left = np.array([s["command"]["left"] for s in log.steps], float) * pr.speed_unit_m_s
     right = np.array([s["command"]["right"] for s in log.steps], float) * pr.speed_unit_m_s
     period = float(np.median(np.diff(t))) if len(t) > 1 else 0.1
-    # a command drives the robot during the period after it was sent
+    # a deploy step's time is its sensor read; its command drives the robot for the period after
     return t + period / 2, np.stack([(left + right) / 2, (right - left) / pr.wheel_base_m], 1), \
         "commands"
 
