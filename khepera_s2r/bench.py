@@ -259,6 +259,9 @@ def run_benchmark(args) -> dict:
         out["profile"] = dict(rows)
     if args.evolve:
         out.update(_evolve(arena, det, args.workers, out["plain"]))
+    if getattr(args, "tracking", False):
+        from .camera.bench import tracking_benchmark
+        out["tracking_fps"] = tracking_benchmark()["frames_per_s"]
     return out
 
 
