@@ -27,10 +27,7 @@ FENCE = re.compile(r"```(\w*)")
 TIMEOUT_S = {"quick": 300, "slow": 3600}
 # Blocks that fail until a fix lands elsewhere, by a command they contain (strict: once the fix
 # is merged the test says so, and the entry goes).
-AWAITING = {
-    "evolve --resume runs/quick": "issue 9 (Resume): --resume DIR must take its settings from "
-                                  "the checkpoint",
-}
+AWAITING: dict[str, str] = {}   # a block's text -> why it is expected to fail (strict xfail)
 
 
 def marked_blocks(text: str) -> list[tuple[int, str, str]]:
@@ -121,6 +118,8 @@ def _kill_session(sid: int) -> list[str]:
         try:
             if os.getsid(int(pid)) != sid:
                 continue
+            if Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z":
+                continue   # a zombie: it has ended, only nobody reaped it (a container's init)
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
             os.kill(int(pid), 9)
         except (ProcessLookupError, PermissionError, FileNotFoundError):
