@@ -69,14 +69,14 @@ def load_programs(path: str | Path) -> list[Program]:
 
 # ---- the anchor: the plain PyBullet loop -------------------------------------------------------
 
-def plain_loop(programs, det, arena, pose, steps: int) -> float:
-    """Move steps per second of the loop a user writes first: per robot a PyBullet world with the
+def plain_loop(programs, det, arena, pose, steps: int) -> int:
+    """Move steps done by the loop a user writes first: per robot a PyBullet world with the
     URDF, physics at 100 Hz (10 steps per 0.1 s control period), one ``rayTest`` per IR sensor,
     light by the inverse-square law from the lamps, the program walked by the tree interpreter."""
     pr = profile()
     lamps = [(lp.x_m, lp.y_m, lp.intensity) for lp in arena.lamps if lp.on]
     rng_m, z_wheel = pr.prox_range_m, pr.wheel_radius_m
-    done, t0 = 0, time.process_time()
+    done = 0
     for i, prog in enumerate(programs):
         c = p.connect(p.DIRECT)
         try:
@@ -118,13 +118,13 @@ def plain_loop(programs, det, arena, pose, steps: int) -> float:
             done += steps
         finally:
             p.disconnect(c)
-    return done / (time.process_time() - t0)
+    return done
 
 
 # ---- the simulator ------------------------------------------------------------------------------
 
-def _single(programs, det, arena, pose, steps, mode) -> float:
-    done, t0 = 0, time.process_time()
+def _single(programs, det, arena, pose, steps, mode) -> int:
+    done = 0
     for i, prog in enumerate(programs):
         seed = np.random.SeedSequence(i)
         robot = SimRobot(arena, tuple(pose), seed, mode=mode)
@@ -134,7 +134,7 @@ def _single(programs, det, arena, pose, steps, mode) -> float:
             robot.wait(0.1)
         done += steps
         robot.close()
-    return done / (time.process_time() - t0)
+    return done
 
 
 def _batch(programs, n: int):
@@ -142,21 +142,36 @@ def _batch(programs, n: int):
     return [programs[i % len(programs)] for i in range(n)], [np.random.SeedSequence(i) for i in range(n)]
 
 
-def _batched(programs, det, arena, pose, steps, n, executor=None, workers=1) -> float:
-    """Steps per second: per CPU second of this process, or per wall second with a pool."""
-    clock = time.process_time if executor is None else time.perf_counter
+def _batched(programs, det, arena, pose, steps, n) -> int:
     progs, seeds = _batch(programs, n)
-    t0 = clock()
-    evaluate_population(progs, det, Life(arena, steps), pose, seeds, executor, workers)
-    return n * steps / (clock() - t0)
+    evaluate(progs, det, Life(arena, steps), pose, seeds)
+    return n * steps
 
 
-def _pool(programs, det, arena, pose, steps, n, workers) -> float:
-    """Steps per second of the process pool on a batch; the pool is started (and its workers
-    have imported everything) before the clock starts."""
+def _timed(fn, *args) -> tuple[float, float]:
+    """Steps per CPU second of this process and per wall second, of ``fn(*args)`` steps."""
+    w, c = time.perf_counter(), time.process_time()
+    done = fn(*args)
+    return done / (time.process_time() - c), done / (time.perf_counter() - w)
+
+
+def _pool(programs, det, arena, pose, steps, n, workers) -> tuple[float, float]:
+    """Wall-clock steps per second of one process and of a pool of workers on the same batch,
+    measured alternately, twice each (the best kept). The pool's workers are started, and have
+    imported everything, before the clock starts."""
+    progs, seeds = _batch(programs, n)
+    life = Life(arena, steps)
+    best = [0.0, 0.0]
     with local_pool(workers) as pool:
-        _batched(programs, det, arena, pose, 2, n, pool, workers)
-        return _batched(programs, det, arena, pose, steps, n, pool, workers)
+        for f in [pool.submit(time.sleep, 1.0) for _ in range(workers)]:   # every worker up ...
+            f.result()
+        evaluate_population(progs, det, Life(arena, 2), pose, seeds, pool, workers)   # ... and warm
+        for _ in range(2):
+            for i, (ex, k) in enumerate(((None, 1), (pool, workers))):
+                t0 = time.perf_counter()
+                evaluate_population(progs, det, life, pose, seeds, ex, k)
+                best[i] = max(best[i], n * steps / (time.perf_counter() - t0))
+    return best[0], best[1]
 
 
 # ---- where the time goes ------------------------------------------------------------------------
@@ -196,11 +211,11 @@ def profile_batch(programs, det, arena, pose, steps, n) -> list[tuple[str, float
     def key(fn):
         return [k for k in stats if k[0].endswith("/" + fn[0]) and k[2] == fn[1]]
 
-    inclusive: dict[str, float] = {}
+    inclusive = dict.fromkeys((label for label, _, _ in PROFILE_ROWS), 0.0)
     for label, fn, caller in PROFILE_ROWS:
         for k in key(fn):
             callers = stats[k][4]
-            inclusive[label] = inclusive.get(label, 0.0) + sum(
+            inclusive[label] += sum(
                 v[3] for c, v in callers.items() if caller is None or c in key(caller))
     total = sum(v[3] for k, v in stats.items() if k[2] == "evaluate")
     rows = [(label, t - sum(inclusive[x] for x in NESTED.get(label, []))) for label, t in inclusive.items()]
@@ -227,25 +242,25 @@ def run_benchmark(args) -> dict:
           f"evolution), {steps} steps per robot, {what}, default sensor models with noise; "
           f"the first {min(N_SINGLE, len(programs))} programs for the single robots")
     single = programs[:N_SINGLE]
-    out = {"plain": plain_loop(single, det, arena, pose, steps)}
+    out = {}
 
-    def row(name, value, note=""):
-        out[name] = value
-        print(f"  {name:<44} {value:>9,.0f}  {value / out['plain']:>6.1f}x{note}")
+    def row(name, fn, *a):
+        out[name], out[name + " (wall)"] = _timed(fn, *a)
+        print(f"  {name:<44} {out[name]:>9,.0f}  {out[name] / out['plain']:>6.1f}x")
 
     print(f"  {'':<44} {'steps/s':>9}  {'ratio':>7}")
-    row("plain PyBullet loop (anchor)", out["plain"])
-    row("dynamic mode, 1 robot", _single(single, det, arena, pose, steps, "dynamic"))
-    row("kinematic, 1 robot", _single(single, det, arena, pose, steps, "kinematic"))
+    out["plain"], out["plain (wall)"] = _timed(plain_loop, single, det, arena, pose, steps)
+    print(f"  {'plain PyBullet loop (anchor)':<44} {out['plain']:>9,.0f}  {1:>6.1f}x")
+    row("dynamic mode, 1 robot", _single, single, det, arena, pose, steps, "dynamic")
+    row("kinematic, 1 robot", _single, single, det, arena, pose, steps, "kinematic")
     for n in sizes:
-        row(f"kinematic, batch of {n}", _batched(programs, det, arena, pose, steps, n))
+        row(f"kinematic, batch of {n}", _batched, programs, det, arena, pose, steps, n)
     ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
     if args.workers > 1:
-        n = ref
-        one = out[f"kinematic, batch of {n}"]
-        row(f"kinematic, batch of {n}, {args.workers} workers",
-            _pool(programs, det, arena, pose, steps, n, args.workers))
-        print(f"  ({out[f'kinematic, batch of {n}, {args.workers} workers'] / one:.2f}x one worker)")
+        one, many = _pool(programs, det, arena, pose, steps, ref, args.workers)
+        print(f"  pool, batch of {ref}, wall clock: one process {one:,.0f}, {args.workers} workers "
+              f"{many:,.0f} steps/s: {many / one:.2f}x one")
+        out["pool_one"], out["pool_many"] = one, many
     if len(sizes) > 1:
         per = [1e6 / out[f"kinematic, batch of {n}"] for n in sizes]
         print("  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(sizes, per)))
@@ -258,22 +273,30 @@ def run_benchmark(args) -> dict:
             print(f"  {label:<44} {t / (n * steps) * 1e6:>6.2f} us/robot-step  {100 * t / total:>5.1f} %")
         out["profile"] = dict(rows)
     if args.evolve:
-        out.update(_evolve(arena, det, args.workers, out["plain"]))
+        out.update(_evolve(arena, det, args.workers, out["plain (wall)"], out["plain"]))
     return out
 
 
-def _evolve(arena, det, workers: int, plain: float) -> dict:
+def _cpu_children() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float) -> dict:
+    """The default evolution end to end (results, pictures and log included), against the plain
+    loop's projected time for as many move steps: in wall time, and in CPU time (this process
+    and its workers), which a loaded machine does not distort."""
     from .evolve.run import run
     s = Settings()
     steps = s.population * s.generations * s.steps
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        w, c, cc = time.perf_counter(), time.process_time(), _cpu_children()
         champ = run(s, arena, det, Path(tmp) / "run", workers=workers, progress=True)
-        wall = time.perf_counter() - t0
-    projected = steps / plain
+        wall, cpu = time.perf_counter() - w, time.process_time() - c + _cpu_children() - cc
     print(f"paper-scale evolution ({s.population} x {s.generations} x {s.steps} = {steps:,} move steps, "
-          f"{workers} workers): {wall:.0f} s wall, {steps / wall:,.0f} move steps/s, champion "
-          f"{champ['hits']} hits")
-    print(f"  the plain loop would take {projected:,.0f} s ({projected / 3600:.1f} h): "
-          f"{projected / wall:.0f}x faster")
-    return {"evolve_s": wall, "evolve_vs_plain": projected / wall}
+          f"{workers} workers): {wall:.0f} s wall, {cpu:.0f} s CPU, champion {champ['hits']} hits")
+    print(f"  the plain loop would take {steps / plain_wall:,.0f} s wall ({steps / plain_wall / 3600:.1f} h): "
+          f"{steps / plain_wall / wall:.0f}x faster; {steps / plain_cpu:,.0f} s CPU: "
+          f"{steps / plain_cpu / cpu:.0f}x less CPU")
+    return {"evolve_s": wall, "evolve_cpu_s": cpu, "evolve_vs_plain": steps / plain_wall / wall,
+            "evolve_cpu_vs_plain": steps / plain_cpu / cpu}

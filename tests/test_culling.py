@@ -59,3 +59,65 @@ def test_large_ray_batches_are_all_answered():
                             for i in range(0, n, 1000)])
     world.close()
     assert np.array_equal(whole, parts) and (whole[16_000:] < 1).any()
+
+
+def _hugging(n: int, rng) -> np.ndarray:
+    """Poses whose rim is within 3 cm of a solid (walls, corners, the rotated box, the cylinder,
+    the lamp posts): where evolved robots live and nearly every cast ray hits."""
+    geo = ARENA.geometry()
+    out = []
+    while len(out) < n:
+        x, y = rng.uniform(0, 1, 2)
+        gap = geo.signed_distance(np.array([x]), np.array([y]))[0].min() - 0.0275
+        if 0 <= gap < 0.03:
+            out.append((x, y, rng.uniform(-180, 180)))
+    return np.array(out)
+
+
+def test_culling_is_exact_where_robots_hug_the_solids():
+    poses = _hugging(150, np.random.default_rng(3))
+    fast, fast_poses, fast_rays = _run(True, poses, 60)
+    full, full_poses, _ = _run(False, poses, 60)
+    for (p1, l1), (p2, l2) in zip(fast, full):
+        assert np.array_equal(p1, p2) and np.array_equal(l1, l2)
+    assert np.array_equal(fast_poses, full_poses)
+    assert (fast[0][0] > 0).sum() > 300       # most of them see something at once
+
+
+def test_a_robot_that_has_not_moved_reads_what_a_new_world_reads():
+    """Readings of robots that did not move since the last read are reused; they must be what
+    computing them afresh gives."""
+    poses = _hugging(20, np.random.default_rng(4))
+    world = World(ARENA, 20, noise=False)
+    world.reset(poses, [np.random.SeedSequence(i) for i in range(20)])
+    world.read()
+    moving = np.arange(20) % 2 == 0
+    world.drive(np.where(moving, 5, 0), np.where(moving, -5, 0))   # half turn, half stand
+    world.advance(0.1)
+    again = world.read()
+    fresh = World(ARENA, 20, noise=False)
+    fresh.reset(world.poses(), [np.random.SeedSequence(i) for i in range(20)])
+    new = fresh.read()
+    world.close()
+    fresh.close()
+    assert np.array_equal(again[0], new[0]) and np.array_equal(again[1], new[1])
+
+
+def test_evaluate_keeps_its_world_and_gives_the_same_lives():
+    from khepera_s2r.control.perceptron import load_detectors
+    from khepera_s2r.control.program import ramped_half_and_half
+    from khepera_s2r.evolve import fitness
+
+    progs = ramped_half_and_half(np.random.default_rng(6), 6)
+    seeds = [np.random.SeedSequence(9, spawn_key=(i,)) for i in range(6)]
+    life = fitness.Life(ARENA, 150)
+    det = load_detectors()
+    first = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
+    kept = fitness._local.worlds[(ARENA, 6, True)]
+    second = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
+    assert fitness._local.worlds[(ARENA, 6, True)] is kept
+    fitness._local.worlds.clear()
+    kept.close()
+    fresh = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
+    for r in (second, fresh):
+        assert np.array_equal(r.fitness, first.fitness) and np.array_equal(r.paths[5], first.paths[5])

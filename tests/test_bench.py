@@ -1,0 +1,83 @@
+"""``khepera-s2r bench``: the populations it reads, its rows and profile, its errors. Speed itself
+is measured by the command, never asserted here."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from khepera_s2r.bench import load_programs, plain_loop, profile_batch
+from khepera_s2r.control.perceptron import load_detectors
+from khepera_s2r.control.program import Program, ramped_half_and_half
+from khepera_s2r.errors import InputError
+from khepera_s2r.sim.arena import load_arena
+
+ARENA = load_arena("paper")
+DET = load_detectors()
+PROGS = ["(IOF TL (ITF MF (PROG2 MF RM)))", "(ITL TL (IOR TL MF))", "MF"]
+
+
+def bench(*args):
+    return subprocess.run([sys.executable, "-m", "khepera_s2r.cli", "bench", *args],
+                          capture_output=True, text=True)
+
+
+def test_programs_from_a_checkpoint_a_champion_and_a_text_file(tmp_path):
+    ck = tmp_path / "checkpoint.json"
+    ck.write_text(json.dumps({"format": "khepera-s2r.checkpoint", "population": PROGS}))
+    champ = tmp_path / "champion.json"
+    champ.write_text(json.dumps({"format": "khepera-s2r.champion", "program": PROGS[0]}))
+    text = tmp_path / "programs.txt"
+    text.write_text("; evolved by hand\n" + PROGS[0] + "\n\n  " + PROGS[1] + "\n" + PROGS[2] + "\n")
+    want = [Program.parse(t) for t in PROGS]
+    assert load_programs(ck) == want
+    assert load_programs(champ) == want[:1]
+    assert load_programs(text) == want
+
+
+@pytest.mark.parametrize("name, content, says", [
+    ("bad.json", '{"format": "khepera-s2r.perceptrons"}', "checkpoint or champion"),
+    ("broken.json", "{", "not valid JSON"),
+    ("empty.txt", "; nothing\n\n", "holds no programs"),
+    ("typo.txt", "(IOF TL MF)\n(IOF TL mf)\n", "line 2"),
+])
+def test_bad_program_files_are_one_line_errors(tmp_path, name, content, says):
+    path = tmp_path / name
+    path.write_text(content)
+    with pytest.raises(InputError, match=says):
+        load_programs(path)
+    proc = bench("--programs", str(path), "--steps", "5")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert says in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_bad_robot_counts_are_refused():
+    proc = bench("--robots", "100,zero")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "robot counts" in proc.stderr
+
+
+def test_bench_rows_ratios_scaling_pool_and_profile(tmp_path):
+    text = tmp_path / "programs.txt"
+    text.write_text("\n".join(PROGS) + "\n")
+    proc = bench("--programs", str(text), "--steps", "30", "--robots", "4,6", "--workers", "2", "--profile")
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for row in ("plain PyBullet loop (anchor)", "dynamic mode, 1 robot", "kinematic, 1 robot",
+                "kinematic, batch of 4", "kinematic, batch of 6", "pool, batch of 4, wall clock",
+                "x one", "cost per robot-step", "IR ray casts", "Python around it"):
+        assert row in out, row
+    assert "1.0x" in out.splitlines()[2]     # the anchor is the unit of every ratio
+
+
+def test_profile_accounts_for_the_whole_batch():
+    progs = ramped_half_and_half(np.random.default_rng(0), 8)
+    rows = dict(profile_batch(progs, DET, ARENA, (0.1, 0.5, 180.0), 40, 8))
+    assert rows["IR ray casts (PyBullet rayTestBatch)"] > 0   # it starts facing a wall
+    assert all(t >= 0 for label, t in rows.items() if label != "Python around it (evaluate loop, the rest)")
+    assert len(rows) == 12
+
+
+def test_the_plain_loop_lives_its_lives():
+    assert plain_loop([Program.parse(PROGS[0])], DET, ARENA, (0.5, 0.5, 0.0), 20) > 0
