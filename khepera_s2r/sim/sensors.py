@@ -79,9 +79,10 @@ class Sensors:
 
     # -- proximity -----------------------------------------------------------------------------
     def proximity(self, sx: np.ndarray, sy: np.ndarray, sth: np.ndarray, cx: np.ndarray,
-                  cy: np.ndarray, near: np.ndarray) -> np.ndarray:
+                  cy: np.ndarray, near: np.ndarray, sd: np.ndarray | None = None) -> np.ndarray:
         """Noise-free values (N, 8) for sensors at (sx, sy) facing sth on robots centred at
-        (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid."""
+        (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid. ``sd``
+        (3, N, M): the centres' signed distances and normals to the solids, if known."""
         pr = self.p
         rng_m = pr.prox_range_m
         values = np.zeros(sx.shape)
@@ -92,7 +93,8 @@ class Sensors:
         ang = sth[idx][..., None] + self.ray_offsets                   # (K, 8, rays)
         ux, uy = np.cos(ang), np.sin(ang)
         if self.cull:
-            cast = self._may_hit(fx, fy, ux, uy, cx[idx], cy[idx])
+            d, nx, ny = (self.geo.signed_distance(cx[idx], cy[idx]) if sd is None else sd[:, idx])
+            cast = self._may_hit(fx, fy, ux, uy, cx[idx], cy[idx], d, nx, ny)
         else:
             cast = np.ones(ang.shape, bool)
         ki, si, ri = np.nonzero(cast)
@@ -108,12 +110,12 @@ class Sensors:
         values[idx] = acc
         return values
 
-    def _may_hit(self, fx, fy, ux, uy, cx, cy) -> np.ndarray:
+    def _may_hit(self, fx, fy, ux, uy, cx, cy, d, nx, ny) -> np.ndarray:
         """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
-        robots centred at (cx, cy): a conservative 2-D test, cheap next to a cast. Only the
-        solids within a ray's reach of a robot's centre are tested, usually one wall."""
+        robots centred at (cx, cy) with signed distances d and normals n (K, M) to the solids:
+        a conservative 2-D test, cheap next to a cast. Only the solids within a ray's reach of a
+        robot's centre are tested, usually one wall."""
         nb = self.n_boxes
-        d, nx, ny = self.geo.signed_distance(cx, cy)                   # (K, M)
         hit = np.zeros(ux.shape, bool)
         if nb:
             k = np.arange(len(cx))
@@ -241,9 +243,10 @@ class Sensors:
         return pr.light_dark - (pr.light_dark - pr.light_bright) * e / (1.0 + e)
 
     # -- one frame -----------------------------------------------------------------------------
-    def model(self, sx, sy, sth, cx, cy, near):
+    def model(self, sx, sy, sth, cx, cy, near, sd=None):
         """Noise-free proximity and light values (N, 8) each, as floats."""
-        return self.proximity(sx, sy, sth, cx, cy, near), self.light(self.irradiance(sx, sy, sth, cx, cy))
+        return (self.proximity(sx, sy, sth, cx, cy, near, sd),
+                self.light(self.irradiance(sx, sy, sth, cx, cy)))
 
     def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)

@@ -60,6 +60,7 @@ class World:
         self.lamp_index = np.array([i for i, lp in enumerate(arena.lamps) if lp.on], dtype=int)
         self.reach_m = float(np.hypot(*pr.sensor_xy_m.T).max() + pr.prox_range_m)
         self.motor_band = np.array([pr.translation_noise, pr.rotation_noise])
+        self.sense_m = self.reach_m - pr.radius_m   # a clearance below which sensors may see a solid
         self._seen = None   # poses of the last read, and its noise-free values
         if mode == "dynamic":
             self._setup_dynamic()
@@ -118,6 +119,8 @@ class World:
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
         self.hits = np.zeros(self.n, int)
+        m = len(self.geo.box_c) + len(self.geo.circ)
+        self._sd_at, self._sd = np.full((self.n, 2), np.nan), np.zeros((3, self.n, m))
         if self.mode == "dynamic":
             self._resolve()
             for k, b in enumerate(self.bodies):
@@ -172,8 +175,21 @@ class World:
     def _model(self, rows):
         """Noise-free readings (K, 8), (K, 8) of ``rows``."""
         sx, sy, sth = self.sensor_poses(rows)
-        near = self._clearance[rows] + self.pr.radius_m < self.reach_m
-        return self.sensors.model(sx, sy, sth, self.x[rows], self.y[rows], near)
+        near = self._clearance[rows] < self.sense_m
+        x, y = self.x[rows], self.y[rows]
+        return self.sensors.model(sx, sy, sth, x, y, near, self._centre_distances(rows, near, x, y))
+
+    def _centre_distances(self, rows, near, x, y) -> np.ndarray:
+        """Signed distances and normals (3, K, M) from the centres of ``rows`` to the solids,
+        valid for the ``near`` ones: those the contacts computed where the robots now stand are
+        reused (the others are computed)."""
+        at = self._sd_at[rows]
+        stale = np.flatnonzero(near & ((at[:, 0] != x) | (at[:, 1] != y)))
+        if stale.size:
+            g = np.arange(self.n)[rows][stale]
+            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(x[stale], y[stale])
+            self._sd_at[g, 0], self._sd_at[g, 1] = x[stale], y[stale]
+        return self._sd[:, rows]
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
@@ -227,14 +243,15 @@ class World:
     def _resolve(self, moved_m: np.ndarray | None = None, iterations: int = 3, only=None):
         """Push robots out of the solids they penetrate; records contact before resolution.
         ``_clearance`` is kept as a lower bound: a robot that moved less than its clearance
-        cannot touch anything (distance is 1-Lipschitz), so only the others are checked."""
+        cannot touch anything (distance is 1-Lipschitz), so only the others are checked: those
+        that may touch, or see, a solid. Their distances are kept for the next reading."""
         r = self.pr.radius_m
         if moved_m is None:
             check, self._clearance = np.arange(self.n), np.zeros(self.n)
             only = check
         else:
             self._clearance[only] = self._clearance[only] - moved_m
-            check = only[self._clearance[only] < CONTACT_EPS_M]
+            check = only[self._clearance[only] < self.sense_m]
         self.contact = np.zeros(self.n, bool)
         if check.size == 0:
             return np.zeros(len(only), bool)
@@ -255,6 +272,8 @@ class World:
             rows = rows[moved]
             d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
         self.x[check], self.y[check] = x, y
+        self._sd_at[check, 0], self._sd_at[check, 1] = x, y
+        self._sd[0, check], self._sd[1, check], self._sd[2, check] = d, nx, ny
         self._clearance[check] = np.maximum(d.min(axis=1) - r, 0.0)
         stuck = np.zeros(self.n, bool)
         stuck[check] = d.min(axis=1) - r < -CONTACT_EPS_M
