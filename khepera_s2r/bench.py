@@ -138,8 +138,11 @@ def _single(programs, det, arena, pose, steps, mode) -> int:
 
 
 def _batch(programs, n: int):
-    """n robots cycling through the programs, each with its own life seed."""
-    return [programs[i % len(programs)] for i in range(n)], [np.random.SeedSequence(i) for i in range(n)]
+    """n robots, each with its own life seed: an evenly spread subset of the programs, or all
+    of them over and over, so that every batch size lives the same mix."""
+    k = len(programs)
+    pick = [i * k // n for i in range(n)] if n < k else [i % k for i in range(n)]
+    return [programs[i] for i in pick], [np.random.SeedSequence(i) for i in range(n)]
 
 
 def _batched(programs, det, arena, pose, steps, n) -> int:
