@@ -158,23 +158,37 @@ def _timed(fn, *args) -> tuple[float, float]:
     return done / (time.process_time() - c), done / (time.perf_counter() - w)
 
 
-def _pool(programs, det, arena, pose, steps, n, workers) -> tuple[float, float]:
-    """Wall-clock steps per second of one process and of a pool of workers on the same batch,
-    measured alternately, twice each (the best kept). The pool's workers are started, and have
-    imported everything, before the clock starts."""
+def _cpu_evaluate(*args) -> float:
+    """CPU seconds a worker spends on one ``evaluate``."""
+    t0 = time.process_time()
+    evaluate(*args)
+    return time.process_time() - t0
+
+
+def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
+    """One process against a pool of workers on the same batch, alternately, twice each (the
+    best kept): steps per wall second, and CPU seconds (the workers' summed) per robot-step.
+    On a loaded machine the wall clock says how much of the cores the pool got; the CPU ratio
+    says what the split costs, and so the most the pool can give on free cores. The workers are
+    started, and have imported everything, before the clock starts."""
     progs, seeds = _batch(programs, n)
+    poses = np.broadcast_to(np.asarray(pose, float), (n, 3))
     life = Life(arena, steps)
-    best = [0.0, 0.0]
+    wall, cpu = [0.0, 0.0], [np.inf, np.inf]
     with local_pool(workers) as pool:
         for f in [pool.submit(time.sleep, 1.0) for _ in range(workers)]:   # every worker up ...
             f.result()
         evaluate_population(progs, det, Life(arena, 2), pose, seeds, pool, workers)   # ... and warm
         for _ in range(2):
-            for i, (ex, k) in enumerate(((None, 1), (pool, workers))):
-                t0 = time.perf_counter()
-                evaluate_population(progs, det, life, pose, seeds, ex, k)
-                best[i] = max(best[i], n * steps / (time.perf_counter() - t0))
-    return best[0], best[1]
+            w, c = time.perf_counter(), time.process_time()
+            evaluate(progs, det, life, poses, seeds)
+            wall[0], cpu[0] = max(wall[0], n * steps / (time.perf_counter() - w)), min(cpu[0], time.process_time() - c)
+            w = time.perf_counter()   # the split of evaluate_population, timed inside the workers
+            parts = [pool.submit(_cpu_evaluate, progs[i::workers], det, life, poses[i::workers], seeds[i::workers])
+                     for i in range(workers)]
+            used = sum(f.result() for f in parts)
+            wall[1], cpu[1] = max(wall[1], n * steps / (time.perf_counter() - w)), min(cpu[1], used)
+    return {"one": wall[0], "pool": wall[1], "cpu_ratio": cpu[1] / cpu[0]}
 
 
 # ---- where the time goes ------------------------------------------------------------------------
@@ -260,10 +274,12 @@ def run_benchmark(args) -> dict:
         row(f"kinematic, batch of {n}", _batched, programs, det, arena, pose, steps, n)
     ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
     if args.workers > 1:
-        one, many = _pool(programs, det, arena, pose, steps, ref, args.workers)
-        print(f"  pool, batch of {ref}, wall clock: one process {one:,.0f}, {args.workers} workers "
-              f"{many:,.0f} steps/s: {many / one:.2f}x one")
-        out["pool_one"], out["pool_many"] = one, many
+        pool = _pool(programs, det, arena, pose, steps, ref, args.workers)
+        print(f"  pool, batch of {ref}, wall clock: one process {pool['one']:,.0f}, {args.workers} workers "
+              f"{pool['pool']:,.0f} steps/s: {pool['pool'] / pool['one']:.2f}x one")
+        print(f"    the workers' CPU per robot-step: {pool['cpu_ratio']:.2f}x one process's, so at most "
+              f"{args.workers / pool['cpu_ratio']:.2f}x one on {args.workers} free cores")
+        out["pool"] = pool
     if len(sizes) > 1:
         per = [1e6 / out[f"kinematic, batch of {n}"] for n in sizes]
         print("  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(sizes, per)))

@@ -66,7 +66,7 @@ def test_bench_rows_ratios_scaling_pool_and_profile(tmp_path):
     out = proc.stdout
     for row in ("plain PyBullet loop (anchor)", "dynamic mode, 1 robot", "kinematic, 1 robot",
                 "kinematic, batch of 4", "kinematic, batch of 6", "pool, batch of 4, wall clock",
-                "x one", "cost per robot-step", "IR ray casts", "Python around it"):
+                "x one", "free cores", "cost per robot-step", "IR ray casts", "Python around it"):
         assert row in out, row
     assert "1.0x" in out.splitlines()[2]     # the anchor is the unit of every ratio
 
