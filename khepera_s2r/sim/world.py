@@ -157,6 +157,9 @@ class World:
                 th[:, None] + pr.sensor_heading_rad)
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integer frames (N, 8), (N, 8). The noise-free readings of a robot that has not moved
+        since the last read are reused: they depend on nothing else while the arena stays as it
+        was at ``reset`` (whatever changes lamps or solids mid-life must set ``_seen = None``)."""
         u = self.sense_noise.next() if self.noise else None
         pose = (self.x, self.y, self.th)
         if self._seen is None or self.mode == "dynamic":
