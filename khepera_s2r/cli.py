@@ -414,8 +414,9 @@ POSITIVE_SECONDS = ("period", "seconds")
 def check_bounds(parser: argparse.ArgumentParser, args) -> None:
     for name, lo in AT_LEAST.items():
         v = getattr(args, name, None)
-        if v is not None and v < lo:
-            parser.error(f"argument --{name}: must be at least {lo}, got {v}")
+        for one in v if isinstance(v, list) else [v]:   # a list option: each of its values
+            if one is not None and one < lo:
+                parser.error(f"argument --{name}: must be at least {lo}, got {one}")
     for name in POSITIVE_SECONDS:
         v = getattr(args, name, None)
         if v is not None and not 0 < v < float("inf"):

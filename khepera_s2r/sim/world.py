@@ -57,6 +57,7 @@ class World:
         self.geo = self.sensors.geo
         self.reach_m = float(np.hypot(*pr.sensor_xy_m.T).max() + pr.prox_range_m)
         self.motor_band = np.array([pr.translation_noise, pr.rotation_noise])
+        self.sense_m = self.reach_m - pr.radius_m   # a clearance below which sensors may see a solid
         self._seen = None   # poses of the last read, and its noise-free values
         if mode == "dynamic":
             self._setup_dynamic()
@@ -114,6 +115,8 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
+        m = len(self.geo.box_c) + len(self.geo.circ)
+        self._sd_at, self._sd = np.full((self.n, 2), np.nan), np.zeros((3, self.n, m))
         if self.mode == "dynamic":
             self._resolve()
             for k, b in enumerate(self.bodies):
@@ -148,6 +151,9 @@ class World:
                 th[:, None] + pr.sensor_heading_rad)
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integer frames (N, 8), (N, 8). The noise-free readings of a robot that has not moved
+        since the last read are reused: they depend on nothing else while the arena stays as it
+        was at ``reset`` (whatever changes lamps or solids mid-life must set ``_seen = None``)."""
         u = self.sense_noise.next() if self.noise else None
         pose = (self.x, self.y, self.th)
         if self._seen is None or self.mode == "dynamic":
@@ -166,8 +172,21 @@ class World:
     def _model(self, rows):
         """Noise-free readings (K, 8), (K, 8) of ``rows``."""
         sx, sy, sth = self.sensor_poses(rows)
-        near = self._clearance[rows] + self.pr.radius_m < self.reach_m
-        return self.sensors.model(sx, sy, sth, self.x[rows], self.y[rows], near)
+        near = self._clearance[rows] < self.sense_m
+        x, y = self.x[rows], self.y[rows]
+        return self.sensors.model(sx, sy, sth, x, y, near, self._centre_distances(rows, near, x, y))
+
+    def _centre_distances(self, rows, near, x, y) -> np.ndarray:
+        """Signed distances and normals (3, K, M) from the centres of ``rows`` to the solids,
+        valid for the ``near`` ones: those the contacts computed where the robots now stand are
+        reused (the others are computed)."""
+        at = self._sd_at[rows]
+        stale = np.flatnonzero(near & ((at[:, 0] != x) | (at[:, 1] != y)))
+        if stale.size:
+            g = np.arange(self.n)[rows][stale]
+            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(x[stale], y[stale])
+            self._sd_at[g, 0], self._sd_at[g, 1] = x[stale], y[stale]
+        return self._sd[:, rows]
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
@@ -220,14 +239,15 @@ class World:
     def _resolve(self, moved_m: np.ndarray | None = None, iterations: int = 3, only=None):
         """Push robots out of the solids they penetrate; records contact before resolution.
         ``_clearance`` is kept as a lower bound: a robot that moved less than its clearance
-        cannot touch anything (distance is 1-Lipschitz), so only the others are checked."""
+        cannot touch anything (distance is 1-Lipschitz), so only the others are checked: those
+        that may touch, or see, a solid. Their distances are kept for the next reading."""
         r = self.pr.radius_m
         if moved_m is None:
             check, self._clearance = np.arange(self.n), np.zeros(self.n)
             only = check
         else:
             self._clearance[only] = self._clearance[only] - moved_m
-            check = only[self._clearance[only] < CONTACT_EPS_M]
+            check = only[self._clearance[only] < self.sense_m]
         self.contact = np.zeros(self.n, bool)
         if check.size == 0:
             return np.zeros(len(only), bool)
@@ -248,6 +268,8 @@ class World:
             rows = rows[moved]
             d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
         self.x[check], self.y[check] = x, y
+        self._sd_at[check, 0], self._sd_at[check, 1] = x, y
+        self._sd[0, check], self._sd[1, check], self._sd[2, check] = d, nx, ny
         self._clearance[check] = np.maximum(d.min(axis=1) - r, 0.0)
         stuck = np.zeros(self.n, bool)
         stuck[check] = d.min(axis=1) - r < -CONTACT_EPS_M
