@@ -73,7 +73,7 @@ def cmd_bench(args) -> None:
 # ---- evolution ---------------------------------------------------------------------------------
 
 def cmd_train(args) -> None:
-    from .control.perceptron import train
+    from .control.perceptron import report_text, train
     from .sim.arena import load_arena
 
     from pathlib import Path
@@ -82,11 +82,11 @@ def cmd_train(args) -> None:
     if out.exists() and not args.force:
         raise KheperaError(f"{out} exists; pass --force to replace it")
     arena = load_arena(args.arena)
-    det, accuracy = train(arena, args.samples, args.seed, args.epochs)
+    det, report = train(arena, args.samples, args.seed, args.epochs)
     det.meta["training"]["arena_source"] = str(args.arena)
     det.save(out)
     print(f"trained 8 detectors on {args.samples} frames in arena {arena.name} (seed {args.seed})")
-    print("held-out accuracy: " + "  ".join(f"{k} {v:.3f}" for k, v in accuracy.items()))
+    print(report_text(report))
     print(f"wrote {out}")
 
 
@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     # evolution commands
     sp = add("train-perceptrons", cmd_train, "train the eight condition perceptrons on simulated frames")
     sp.add_argument("--arena", default="paper")
-    sp.add_argument("--samples", type=int, default=1000)
+    sp.add_argument("--samples", type=int, default=2000)
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--epochs", type=int, default=100, help="passes of the delta rule over the data")
     sp.add_argument("--out", help="default calibration/trained-ARENA-seedS.json; "

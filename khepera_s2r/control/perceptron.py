@@ -7,11 +7,16 @@ Ground-truth labels (robot frame, bearing 0 = forward, CCW positive; sectors of 
 front |b| <= 45, left 45 < b <= 135, right -135 <= b < -45, back |b| > 135.
 - IOx: some solid lies within OBSTACLE_RANGE_M of the robot's body in that sector.
 - ITx: the nearest lit lamp lies within TARGET_RANGE_M of the robot's centre, bearing in that sector.
+
+After the delta rule each threshold is set to the output that minimises MISS_COST x miss rate +
+false-firing rate on the training frames: a lamp within range is a rare positive, and the delta
+rule's least-squares fit with threshold 0 misses most lamps farther than 20 cm.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,9 +31,11 @@ from .program import CONDITIONS, decision_mask
 
 FORMAT = "khepera-s2r.perceptrons"
 OBSTACLE_RANGE_M = 0.03
-TARGET_RANGE_M = 0.5
+TARGET_RANGE_M = 0.4
 SECTORS = ("left", "right", "front", "back")   # order of IOL IOR IOF IOB and ITL ITR ITF ITB
 LEARNING_RATE = 0.1
+MISS_COST = 0.5
+DISTANCE_BINS_M = (0.0, 0.1, 0.2, 0.3, 0.4)   # recall of ITx by distance to the lamp
 
 
 def inputs(proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
@@ -180,14 +187,15 @@ def sample_poses(arena, n: int, kind: str, rng: np.random.Generator) -> np.ndarr
 
 
 def sample_frames(arena, samples: int, seed: np.random.SeedSequence):
-    """Labelled inputs (samples, 16) and targets (samples, 8): a quarter of the frames of each
-    kind in KINDS, so that every detector sees positives and frames with no lamp lit at all."""
+    """Labelled inputs (samples, 16), targets (samples, 8) and the distance to the nearest lit
+    lamp (samples,), inf with none: a quarter of the frames of each kind in KINDS, so that every
+    detector sees positives and frames with no lamp lit at all."""
     from ..sim.world import World
 
     pose_seed, noise_seed = seed.spawn(2)
     rng = np.random.default_rng(pose_seed)
     noise = iter(noise_seed.spawn(samples))
-    x, t = [], []
+    x, t, dist = [], [], []
     for i, kind in enumerate(KINDS):
         k = samples * (i + 1) // len(KINDS) - samples * i // len(KINDS)
         if k == 0:
@@ -198,18 +206,70 @@ def sample_frames(arena, samples: int, seed: np.random.SeedSequence):
         prox, light = world.read()
         x.append(inputs(prox, light))
         t.append(labels(world))
+        dist.append(np.hypot(world.lamps[:, 0] - world.x[:, None],
+                             world.lamps[:, 1] - world.y[:, None]).min(axis=1)
+                    if len(world.lamps) else np.full(k, np.inf))
         world.close()
-    x, t = np.concatenate(x), np.concatenate(t)
+    x, t, dist = np.concatenate(x), np.concatenate(t), np.concatenate(dist)
     perm = rng.permutation(samples)   # interleave kinds before the held-out split
-    return x[perm], t[perm]
+    return x[perm], t[perm], dist[perm]
+
+
+def fit_thresholds(outputs: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Per detector, the midpoint between two sorted outputs that minimises
+    MISS_COST x miss rate + false-firing rate (the lowest such on ties)."""
+    th = np.zeros(outputs.shape[1])
+    for k in range(outputs.shape[1]):
+        o, pos = outputs[:, k], targets[:, k] > 0
+        order = np.argsort(o, kind="stable")
+        o, pos = o[order], pos[order]
+        n_pos, n_neg = max(pos.sum(), 1), max((~pos).sum(), 1)
+        # threshold just above o[j]: frames 0..j are decided negative
+        missed = np.cumsum(pos) / n_pos
+        false = ((~pos).sum() - np.cumsum(~pos)) / n_neg
+        cost = MISS_COST * missed + false
+        cost[:-1][o[1:] == o[:-1]] = np.inf      # cannot split equal outputs
+        j = int(np.argmin(cost))
+        below = (~pos).sum() / n_neg             # threshold below every output: nothing missed
+        th[k] = o[0] - 1e-6 if below <= cost[j] else (o[j] + o[min(j + 1, len(o) - 1)]) / 2
+    return th
+
+
+def detection_report(det: "Detectors", x: np.ndarray, t: np.ndarray, dist: np.ndarray) -> dict:
+    """Per detector accuracy, precision and recall, and the ITx recall by distance to the lamp
+    (positives only, bins DISTANCE_BINS_M), on labelled frames."""
+    dec = det.outputs(x) > det.thresholds
+    pos = t > 0
+
+    def ratio(a, b):
+        return round(float(a) / b, 4) if b else None
+
+    rep = {"frames": int(len(x)), "accuracy": {}, "precision": {}, "recall": {},
+           "recall_by_distance_m": {}}
+    edges = DISTANCE_BINS_M
+    for k, name in enumerate(CONDITIONS):
+        tp = int((dec[:, k] & pos[:, k]).sum())
+        rep["accuracy"][name] = ratio((dec[:, k] == pos[:, k]).sum(), len(x))
+        rep["precision"][name] = ratio(tp, dec[:, k].sum())
+        rep["recall"][name] = ratio(tp, pos[:, k].sum())
+        if name.startswith("IT"):
+            rep["recall_by_distance_m"][name] = {
+                f"{lo:.1f}-{hi:.1f}": ratio((dec[:, k] & pos[:, k] & (dist >= lo) & (dist < hi)).sum(),
+                                            (pos[:, k] & (dist >= lo) & (dist < hi)).sum())
+                for lo, hi in zip(edges[:-1], edges[1:])}
+    return rep
 
 
 def train(arena, samples: int, seed: int, epochs: int = 100,
           held_out: float = 0.2) -> tuple[Detectors, dict]:
-    """Sample labelled frames, train by the delta rule w += 0.1 (t - o) x, targets +-1; returns
-    the detectors and their held-out accuracy per detector."""
+    """Sample labelled frames, train by the delta rule w += 0.1 (t - o) x, targets +-1, fit the
+    thresholds (``fit_thresholds``); returns the detectors and their held-out report
+    (``detection_report``). The file holds nothing that differs between two runs with the same
+    arguments, except its ``provenance`` (when it was made)."""
+    if samples < 10 or epochs < 1 or not 0 < held_out < 1:
+        raise InputError("train-perceptrons", "needs at least 10 samples and 1 epoch")
     frames_seed, order_seed, ambient_seed = np.random.SeedSequence(seed).spawn(3)
-    x, t = sample_frames(arena, samples, frames_seed)
+    x, t, dist = sample_frames(arena, samples, frames_seed)
     n_train = int(round(samples * (1 - held_out)))
     w = np.zeros((8, 16))
     order_rng = np.random.default_rng(order_seed)
@@ -217,26 +277,28 @@ def train(arena, samples: int, seed: int, epochs: int = 100,
         for i in order_rng.permutation(n_train):
             o = w @ x[i]
             w += LEARNING_RATE * (t[i] - o)[:, None] * x[i]
-    thresholds = np.zeros(8)
-    dec = Detectors(w, thresholds).outputs(x[n_train:]) > thresholds
-    acc = (dec == (t[n_train:] > 0)).mean(axis=0)
-    accuracy = {name: round(float(a), 4) for name, a in zip(CONDITIONS, acc)}
+    if not np.isfinite(w).all() or math.isclose(float(np.abs(w).max()), 0.0):
+        raise InputError("train-perceptrons", "the delta rule diverged or learnt nothing")
+    thresholds = fit_thresholds(Detectors(w, np.zeros(8)).outputs(x[:n_train]), t[:n_train])
+    report = detection_report(Detectors(w, thresholds), x[n_train:], t[n_train:], dist[n_train:])
+    accuracy = report["accuracy"]
     positives = {name: int(v) for name, v in zip(CONDITIONS, (t > 0).sum(axis=0))}
     meta = {
         "training": {"arena": arena.name, "samples": samples, "seed": seed, "epochs": epochs,
                      "learning_rate": LEARNING_RATE, "held_out_fraction": held_out,
-                     "held_out_accuracy": accuracy, "positives": positives,
+                     "thresholds": f"fitted: min {MISS_COST} x miss rate + false-firing rate",
+                     "held_out_accuracy": accuracy, "held_out": report, "positives": positives,
                      "frame_kinds": list(KINDS),
                      "labels": {"sectors_deg": {"front": "|b|<=45", "left": "45<b<=135",
                                                 "right": "-135<=b<-45", "back": "|b|>135"},
                                 "obstacle_range_m": OBSTACLE_RANGE_M,
-                                "target_range_m": TARGET_RANGE_M},
-                     "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
+                                "target_range_m": TARGET_RANGE_M}},
+        "provenance": {"created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
     }
     det = Detectors(w, thresholds, meta)
     meta["reference"] = ambient_reference(det, arena, ambient_seed)
     meta["calibration"] = None
-    return det, accuracy
+    return det, report
 
 
 def ambient_reference(det: Detectors, arena, seed: np.random.SeedSequence, n: int = 400) -> dict:
@@ -262,3 +324,19 @@ def ambient_reference(det: Detectors, arena, seed: np.random.SeedSequence, n: in
             "output_mean": o.mean(axis=0).round(6).tolist(),
             "output_p99": np.quantile(o, 0.99, axis=0).round(6).tolist(),
             "firing_rate": dec.mean(axis=0).round(4).tolist()}
+
+
+def report_text(report: dict) -> str:
+    """The held-out report as a table: accuracy, precision, recall, ITx recall by distance."""
+    bins = next(iter(report["recall_by_distance_m"].values()), {})
+
+    def pct(v):
+        return "   -" if v is None else f"{100 * v:4.0f}"
+
+    lines = [f"held-out frames: {report['frames']}   (%; recall by distance to the lamp in m)",
+             "detector  accuracy  precision  recall   " + "  ".join(f"{b:>7}" for b in bins)]
+    for name in CONDITIONS:
+        by = report["recall_by_distance_m"].get(name, {})
+        lines.append(f"{name:<8}  {pct(report['accuracy'][name]):>8}  {pct(report['precision'][name]):>9}  "
+                     f"{pct(report['recall'][name]):>6}   " + "  ".join(f"{pct(by[b]):>7}" for b in by))
+    return "\n".join(lines)
