@@ -142,7 +142,7 @@ def cmd_evolve(args) -> None:
     from .sim.arena import load_arena
 
     settings = Settings(population=args.population, generations=args.generations,
-                        steps=args.steps, seed=args.seed)
+                        steps=args.steps, seed=args.seed, vary=args.vary, trials=args.trials)
     out = Path(args.resume or args.out or f"runs/evolve-seed{args.seed}")
     champ = run(settings, load_arena(args.arena), load_detectors(args.perceptrons), out,
                 args.workers, args.scheduler, resume=bool(args.resume), progress=not args.quiet)
@@ -150,8 +150,12 @@ def cmd_evolve(args) -> None:
           f"{champ['hits']} hits, {champ['collisions']} collisions):")
     print(f"  {champ['program']}")
     h = champ["held_out"]
-    print(f"held-out ({h['trials']} trials): mean hits {h['mean_hits']:.2f}, "
-          f"mean collisions {h['mean_collisions']:.2f}")
+    if "validation" in champ:
+        v = champ["validation"]
+        print(f"chosen from {v['candidates']} programs on {v['trials']} validation layouts: "
+              f"mean hits {v['mean_hits']:.2f}")
+    print(f"held-out ({h['trials']} trials{', new lamp layouts' if 'layouts' in h else ''}): "
+          f"mean hits {h['mean_hits']:.2f}, mean collisions {h['mean_collisions']:.2f}")
     print(f"results in {out}/")
 
 
@@ -309,6 +313,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--resume", metavar="DIR", help="continue the evolution in DIR")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.add_argument("--vary", default="none", metavar="none|lamps",
+                    help="lamps: a random lamp layout every generation, champion chosen on "
+                    "validation layouts (default none: the arena as it is)")
+    sp.add_argument("--trials", type=int, default=1, metavar="K",
+                    help="lives per program per generation; fitness is their mean")
 
     sp = add("assess", cmd_assess, "compare programs on held-out trials against random programs")
     sp.add_argument("programs", nargs="+", help=".sexp programs or champion.json files")

@@ -19,17 +19,19 @@ def _chunks(n: int, k: int) -> list[range]:
 
 
 def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
-                        workers: int = 1) -> Results:
+                        workers: int = 1, track: bool = False) -> Results:
     """``evaluate`` over ``workers`` chunks, in this process when there is no executor."""
     if executor is None or workers <= 1:
-        return evaluate(programs, detectors, life, np.broadcast_to(pose, (len(programs), 3)), seeds)
+        return evaluate(programs, detectors, life, np.broadcast_to(pose, (len(programs), 3)), seeds,
+                        track=track)
     poses = np.broadcast_to(np.asarray(pose, float), (len(programs), 3))
     parts = _chunks(len(programs), workers)
     futures = [executor.submit(evaluate, [programs[i] for i in r], detectors, life, poses[r.start:r.stop],
-                               [seeds[i] for i in r]) for r in parts]
+                               [seeds[i] for i in r], (), track) for r in parts]
     res = [f.result() for f in futures]
-    return Results(np.concatenate([r.hits for r in res]), np.concatenate([r.collisions for r in res]),
-                   np.concatenate([r.fitness for r in res]))
+    cat = lambda k: np.concatenate([getattr(r, k) for r in res])   # noqa: E731
+    return Results(cat("hits"), cat("collisions"), cat("fitness"), {},
+                   cat("first_hit") if track else None, cat("distance") if track else None)
 
 
 def local_pool(workers: int) -> cf.Executor:

@@ -38,12 +38,16 @@ class Results:
     collisions: np.ndarray
     fitness: np.ndarray
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses
+    first_hit: np.ndarray | None = None    # (N,) step of the first hit, -1 for none (track=True)
+    distance: np.ndarray | None = None     # (N, steps + 1) to the nearest lit lamp (track=True)
 
 
 def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: np.ndarray,
-             seeds: list[np.random.SeedSequence], record: tuple[int, ...] = ()) -> Results:
+             seeds: list[np.random.SeedSequence], record: tuple[int, ...] = (),
+             track: bool = False) -> Results:
     """Live one life per program, all in lockstep in one world. ``poses`` (N, 3) or one pose for
-    all; ``seeds`` the life seed of each; ``record`` the indices whose paths to keep."""
+    all; ``seeds`` the life seed of each; ``record`` the indices whose paths to keep; ``track``
+    keeps the first hit's step and the distance to the nearest lit lamp at every step."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(poses, float), (n, 3))
     world = World(life.arena, n, noise=life.noise)
@@ -56,6 +60,12 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
         paths = np.empty((len(rec), life.steps + 1, 3))
         if rec:
             paths[:, 0] = world.poses()[rec]
+        lamps = np.array([[lp.x_m, lp.y_m] for lp in life.arena.lamps if lp.on]).reshape(-1, 2)
+        if track:
+            first = np.full(n, -1)
+            dist = np.full((n, life.steps + 1), np.nan)
+            if len(lamps):
+                dist[:, 0] = np.hypot(lamps[:, 0] - world.x[:, None], lamps[:, 1] - world.y[:, None]).min(1)
         for t in range(life.steps):
             prox, light = world.read()
             states, codes = batch.step(states, detectors.masks(prox, light))
@@ -64,8 +74,14 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
             world.advance(life.period_s)
             if rec:
                 paths[:, t + 1] = world.poses()[rec]
+            if track:
+                first = np.where((first < 0) & (world.hits > 0), t + 1, first)
+                if len(lamps):
+                    dist[:, t + 1] = np.hypot(lamps[:, 0] - world.x[:, None],
+                                              lamps[:, 1] - world.y[:, None]).min(1)
         return Results(world.hits.copy(), world.collisions.copy(),
                        fitness(world.collisions, world.hits, life.steps),
-                       {i: paths[k] for k, i in enumerate(rec)})
+                       {i: paths[k] for k, i in enumerate(rec)},
+                       first if track else None, dist if track else None)
     finally:
         world.close()

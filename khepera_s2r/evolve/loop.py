@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,12 +21,22 @@ from ..files import load_json, write_atomic
 from ..seeding import child, rng
 from ..sim.arena import Arena
 from .executors import evaluate_population
-from .fitness import Life, Results, evaluate
+from .fitness import Life, Results, evaluate, fitness
 
 # purposes of random streams below a generation
-POSE, LIFE, OPS = 0, 1, 2
-INIT, HELD_OUT = 1_000_000, 1_000_001   # streams outside any generation
+POSE, LIFE, OPS, LAYOUT = 0, 1, 2, 3
+INIT, HELD_OUT, VALIDATION = 1_000_000, 1_000_001, 1_000_003   # streams outside any generation
 CHECKPOINT = "checkpoint.json"
+VARY = ("none", "lamps")
+
+# Random lamp layouts (--vary lamps): each lamp uniform over the arena, at least LAYOUT_WALL_M from
+# every wall and obstacle and LAYOUT_APART_M from the other lamps. Held-out test layouts are "in the
+# open": OPEN_WALL_M from walls, and their lives start OPEN_START_M from every lamp.
+LAYOUT_WALL_M, LAYOUT_APART_M = 0.15, 0.4
+OPEN_WALL_M, OPEN_START_M = 0.25, 0.4
+# Champion selection: the distinct best programs of the last SELECT_FROM generations and the top of
+# the final ranking, at most CANDIDATES, scored on VALIDATION_TRIALS layouts evolution never saw.
+SELECT_FROM, CANDIDATES, VALIDATION_TRIALS = 10, 10, 20
 
 
 @dataclass(frozen=True)
@@ -43,8 +53,14 @@ class Settings:
     max_depth: int = MAX_DEPTH
     init_min_depth: int = 2
     init_max_depth: int = 6
+    vary: str = "none"           # "lamps": a new lamp layout every generation
+    trials: int = 1              # lives per program per generation; fitness is their mean
 
     def __post_init__(self):
+        if self.vary not in VARY:
+            raise InputError("--vary", f"{self.vary!r} is not one of {', '.join(VARY)}")
+        if not (isinstance(self.trials, int) and self.trials >= 1):
+            raise InputError("--trials", f"{self.trials} is not a whole number of at least 1")
         if self.population < 2 or self.generations < 1 or self.steps < 1:
             raise KheperaError("population must be at least 2, generations and steps at least 1")
         if abs(self.reproduction + self.crossover + self.mutation - 1.0) > 1e-9:
@@ -53,9 +69,11 @@ class Settings:
             raise KheperaError("keep must be in (0, 1]")
 
 
-def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1) -> np.ndarray:
-    """A random start pose at least ``clearance_m`` from every solid and outside the re-arm
-    radius of every lamp, so a life never starts in contact or on a target."""
+def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1,
+               lamp_clearance_m: float = 0.2) -> np.ndarray:
+    """A random start pose at least ``clearance_m`` from every solid and ``lamp_clearance_m``
+    (by default the re-arm radius) from every lamp, so a life never starts in contact or on a
+    target."""
     g = np.random.Generator(np.random.PCG64(ss))
     geo = arena.geometry()
     lamps = np.array([[lp.x_m, lp.y_m] for lp in arena.lamps]).reshape(-1, 2)
@@ -63,7 +81,7 @@ def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.
         x, y = g.uniform(0, arena.width_m), g.uniform(0, arena.height_m)
         if geo.signed_distance(np.array([x]), np.array([y]))[0].min() < clearance_m:
             continue
-        if len(lamps) and np.hypot(lamps[:, 0] - x, lamps[:, 1] - y).min() < 0.2:
+        if len(lamps) and np.hypot(lamps[:, 0] - x, lamps[:, 1] - y).min() < lamp_clearance_m:
             continue
         return np.array([x, y, g.uniform(-180, 180)])
     raise KheperaError(f"arena {arena.name}: no free start pose found")
@@ -74,6 +92,62 @@ def generation_trials(settings: Settings, arena: Arena, g: int):
     pose = start_pose(arena, child(root, g, POSE))
     seeds = [child(root, g, LIFE, i) for i in range(settings.population)]
     return pose, seeds
+
+
+def lamp_layout(arena: Arena, ss: np.random.SeedSequence, wall_m: float = LAYOUT_WALL_M,
+                apart_m: float = LAYOUT_APART_M) -> Arena:
+    """The arena with its lamps (same intensity, post, on/off) moved to a random layout."""
+    g = np.random.Generator(np.random.PCG64(ss))
+    geo = replace(arena, lamps=()).geometry()
+    n = len(arena.lamps)
+    for _ in range(10_000):   # whole layouts, rejected until every distance holds
+        xy = np.column_stack([g.uniform(0, arena.width_m, n), g.uniform(0, arena.height_m, n)]).round(4)
+        if n and geo.signed_distance(xy[:, 0], xy[:, 1])[0].min() < wall_m:
+            continue
+        gaps = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))[np.triu_indices(n, 1)]
+        if (gaps < apart_m).any():
+            continue
+        lamps = tuple(replace(lp, x_m=float(x), y_m=float(y)) for lp, (x, y) in zip(arena.lamps, xy))
+        return replace(arena, lamps=lamps)
+    raise KheperaError(f"arena {arena.name}: no room for {n} lamps {wall_m} m from walls "
+                       f"and {apart_m} m apart")
+
+
+def generation_lives(settings: Settings, arena: Arena, g: int):
+    """Generation g's trials: (arena, start pose, life seeds) per trial. Trial 0 of a fixed-arena
+    run draws exactly the streams of ``generation_trials``; layouts come from (g, LAYOUT, k)."""
+    root = np.random.SeedSequence(settings.seed)
+    out = []
+    for k in range(settings.trials):
+        keys = () if k == 0 else (k,)
+        room = lamp_layout(arena, child(root, g, LAYOUT, k)) if settings.vary == "lamps" else arena
+        pose = start_pose(room, child(root, g, POSE, *keys))
+        out.append((room, pose, [child(root, g, LIFE, i, *keys) for i in range(settings.population)]))
+    return out
+
+
+def validation_lives(seed: int, arena: Arena, trials: int = VALIDATION_TRIALS):
+    """Layouts, start poses and life seeds that only champion selection sees."""
+    root = np.random.SeedSequence(seed)
+    out = []
+    for k in range(trials):
+        room = lamp_layout(arena, child(root, VALIDATION, k, LAYOUT))
+        out.append((room, start_pose(room, child(root, VALIDATION, k, POSE)), child(root, VALIDATION, k, LIFE)))
+    return out
+
+
+def held_out_lives(seed: int, arena: Arena, trials: int, vary: str = "none"):
+    """(arena, start pose, life seed) per held-out trial: ``held_out_trials`` in the fixed arena,
+    or with --vary lamps a layout in the open and a start OPEN_START_M from every lamp."""
+    if vary == "none":
+        return [(arena, pose, ss) for pose, ss in held_out_trials(seed, arena, trials)]
+    root = np.random.SeedSequence(seed)
+    out = []
+    for k in range(trials):
+        room = lamp_layout(arena, child(root, HELD_OUT, k, LAYOUT), wall_m=OPEN_WALL_M)
+        pose = start_pose(room, child(root, HELD_OUT, k, POSE), lamp_clearance_m=OPEN_START_M)
+        out.append((room, pose, child(root, HELD_OUT, k, LIFE)))
+    return out
 
 
 def held_out_trials(seed: int, arena: Arena, trials: int):
@@ -122,7 +196,7 @@ class Generation:
     def of(cls, g: int, res: Results, programs: list[Program], seconds: float) -> "Generation":
         b = int(np.argsort(res.fitness, kind="stable")[0])
         return cls(g, float(res.fitness[b]), float(res.fitness.mean()), float(np.median(res.fitness)),
-                   float(res.hits.mean()), int(res.hits.max()), float(res.collisions.mean()),
+                   float(res.hits.mean()), res.hits.max().item(), float(res.collisions.mean()),
                    round(seconds, 3), b, str(programs[b]))
 
 
@@ -170,9 +244,7 @@ class Evolution:
         """Evaluate the current generation, record it, breed the next, checkpoint."""
         g, s = self.generation, self.settings
         t0 = time.perf_counter()
-        pose, seeds = generation_trials(s, self.arena, g)
-        res = evaluate_population(self.population, self.detectors, self.life, pose, seeds,
-                                  self.executor, self.workers)
+        res = self.evaluate_generation(g)
         ranked = [self.population[i] for i in np.argsort(res.fitness, kind="stable")]
         row = Generation.of(g, res, self.population, time.perf_counter() - t0)
         self.history.append(row)
@@ -181,6 +253,17 @@ class Evolution:
         self.generation = g + 1
         self.checkpoint()
         return row
+
+    def evaluate_generation(self, g: int) -> Results:
+        """The population's results over generation g's trials (their mean when several)."""
+        s = self.settings
+        parts = [evaluate_population(self.population, self.detectors, Life(room, s.steps, s.period_s),
+                                     pose, seeds, self.executor, self.workers)
+                 for room, pose, seeds in generation_lives(s, self.arena, g)]
+        if len(parts) == 1:
+            return parts[0]
+        return Results(*(np.mean([getattr(r, k) for r in parts], axis=0)
+                         for k in ("hits", "collisions", "fitness")))
 
     def checkpoint(self) -> None:
         data = {"format": "khepera-s2r.checkpoint", "settings": asdict(self.settings),
@@ -195,27 +278,64 @@ class Evolution:
         last = self.history[-1]
         return Program.parse(last.best_program), last
 
+    def candidates(self) -> list[Program]:
+        """Distinct programs for champion selection: the best of the last SELECT_FROM
+        generations (newest first), then the final ranking, at most CANDIDATES."""
+        out: list[Program] = []
+        pool = [Program.parse(r.best_program) for r in reversed(self.history[-SELECT_FROM:])]
+        for p in pool + list(self.population):
+            if p not in out:
+                out.append(p)
+        return out[:CANDIDATES]
+
+    def select(self) -> tuple[Program, dict]:
+        """The candidate with the best mean fitness on the validation layouts, and its scores."""
+        s = self.settings
+        cands = self.candidates()
+        val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
+                     s.period_s, self.executor, self.workers, lives=validation_lives(s.seed, self.arena))
+        f = fitness(val["collisions"], val["hits"], s.steps).mean(axis=1)
+        b = int(np.argsort(f, kind="stable")[0])
+        return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": float(f[b]),
+                          "mean_hits": float(val["hits"][b].mean()),
+                          "mean_collisions": float(val["collisions"][b].mean()),
+                          "candidate_mean_hits": val["hits"].mean(axis=1).round(3).tolist()}
+
+    def room(self, g: int) -> Arena:
+        """The arena (lamp layout) of generation g's first trial."""
+        return generation_lives(self.settings, self.arena, g)[0][0]
+
     def trial(self, g: int) -> tuple[Program, np.ndarray, np.random.SeedSequence]:
         """Generation g's best with the start pose and life seed it was evaluated with, so it
         can be re-lived exactly."""
         row = self.history[g]
-        pose, seeds = generation_trials(self.settings, self.arena, g)
+        _, pose, seeds = generation_lives(self.settings, self.arena, g)[0]
         return Program.parse(row.best_program), pose, seeds[row.best_index]
 
     def replay(self, g: int) -> Results:
         prog, pose, seed = self.trial(g)
-        return evaluate([prog], self.detectors, self.life, pose, [seed], record=(0,))
+        life = Life(self.room(g), self.settings.steps, self.settings.period_s)
+        return evaluate([prog], self.detectors, life, pose, [seed], record=(0,))
 
 
 def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: int,
            seed: int, trials: int = 20, period_s: float = 0.1, executor=None,
-           workers: int = 1) -> dict[str, np.ndarray]:
-    """Hits and collisions (programs, trials) on held-out start poses and seeds."""
-    life = Life(arena, steps, period_s)
-    hits = np.zeros((len(programs), trials), int)
-    cols = np.zeros((len(programs), trials), int)
-    for k, (pose, ss) in enumerate(held_out_trials(seed, arena, trials)):
-        res = evaluate_population(programs, detectors, life, pose, [ss] * len(programs),
-                                  executor, workers)
-        hits[:, k], cols[:, k] = res.hits, res.collisions
-    return {"hits": hits, "collisions": cols}
+           workers: int = 1, vary: str = "none", lives=None, track: bool = False) -> dict:
+    """Hits and collisions (programs, trials) on held-out trials (``held_out_lives``, or the
+    given ``lives``); with ``track`` also the step of the first hit (-1: none), the distance to
+    the nearest lamp per step (programs, trials, steps + 1) and each start's lamp distance."""
+    lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
+    n, trials = len(programs), len(lives)
+    out = {"hits": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int)}
+    if track:
+        out.update(first_hit=np.zeros((n, trials), int), distance=np.zeros((n, trials, steps + 1)),
+                   start_distance=np.zeros(trials))
+    for k, (room, pose, ss) in enumerate(lives):
+        res = evaluate_population(programs, detectors, Life(room, steps, period_s), pose,
+                                  [ss] * n, executor, workers, track=track)
+        out["hits"][:, k], out["collisions"][:, k] = res.hits, res.collisions
+        if track:
+            out["first_hit"][:, k], out["distance"][:, k] = res.first_hit, res.distance
+            out["start_distance"][k] = min(np.hypot(lp.x_m - pose[0], lp.y_m - pose[1])
+                                           for lp in room.lamps if lp.on)
+    return out

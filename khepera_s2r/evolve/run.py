@@ -78,8 +78,11 @@ def finish(evo: Evolution, out: Path) -> dict:
     """Champion file, pictures and the evolution log, from a finished evolution."""
     s = evo.settings
     champ, last = evo.champion()
+    validation = None
+    if s.vary == "lamps":   # chosen on validation layouts, tested on a third, open set
+        champ, validation = evo.select()
     held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
-                  s.period_s, evo.executor, evo.workers)
+                  s.period_s, evo.executor, evo.workers, vary=s.vary)
     champion = {
         "format": "khepera-s2r.champion", "version": __version__, "program": str(champ),
         "depth": champ.depth, "size": champ.size,
@@ -88,8 +91,13 @@ def finish(evo: Evolution, out: Path) -> dict:
         "held_out": {"trials": HELD_OUT_TRIALS, "mean_hits": float(held["hits"].mean()),
                      "mean_collisions": float(held["collisions"].mean())},
     }
-    res = evo.replay(len(evo.history) - 1)   # its life in the last generation, re-lived
-    champion["hits"], champion["collisions"] = int(res.hits[0]), int(res.collisions[0])
+    if validation is None:
+        res = evo.replay(len(evo.history) - 1)   # its life in the last generation, re-lived
+        champion["hits"], champion["collisions"] = int(res.hits[0]), int(res.collisions[0])
+    else:   # fitness, hits and collisions: its mean over the validation layouts
+        champion.update(fitness=validation["fitness"], hits=validation["mean_hits"],
+                        collisions=validation["mean_collisions"], validation=validation)
+        champion["held_out"]["layouts"] = "random lamps in the open (test set)"
     write_atomic(out / "champion.json", json.dumps(champion, indent=1) + "\n")
     _plots(evo, out)
     _log(evo, out)
@@ -123,11 +131,10 @@ def _plots(evo: Evolution, out: Path) -> None:
 
     picks = sorted({0, len(h) // 2, len(h) - 1})
     fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 4.4), squeeze=False)
-    desc = evo.arena.describe()
     for ax, g in zip(axes[0], picks):
         res = evo.replay(g)
         path = res.paths[0]
-        draw_arena(ax, desc)
+        draw_arena(ax, evo.room(g).describe())   # the lamp layout this life saw
         ax.plot(path[:, 0], path[:, 1], lw=0.8)
         ax.plot(*path[0, :2], "o", color="green")
         ax.plot(*path[-1, :2], "s", color="red")
@@ -154,5 +161,5 @@ def _log(evo: Evolution, out: Path) -> None:
             t += int(row.seconds * 1e9) + 1
             log.write_generation(t, {k: getattr(row, k) for k in HISTORY_FIELDS})
         # the replay's clock starts after the evolution's
-        simulate(prog, evo.detectors, evo.arena, pose, seed, evo.settings.steps,
+        simulate(prog, evo.detectors, evo.room(len(evo.history) - 1), pose, seed, evo.settings.steps,
                  evo.settings.period_s, log=log, t0_ns=t)
