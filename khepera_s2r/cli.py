@@ -161,12 +161,25 @@ def cmd_evolve(args) -> None:
 
 def cmd_assess(args) -> None:
     from .control.perceptron import load_detectors
-    from .evolve.assess import assessment, assessment_text
+    from .errors import InputError
+    from .evolve.assess import assessment, assessment_text, distance_plot
+    from .evolve.loop import VARY
     from .sim.arena import load_arena
 
-    result = assessment([_program(p) for p in args.programs], list(args.programs),
-                        load_detectors(args.perceptrons, args.calibration), load_arena(args.arena),
-                        args.steps, args.seed, args.trials, args.random, args.workers)
+    if args.vary not in VARY:
+        raise InputError("--vary", f"{args.vary!r} is not one of {', '.join(VARY)}")
+    if args.trials < 1:
+        raise InputError("--trials", f"{args.trials} is not a whole number of at least 1")
+    det = load_detectors(args.perceptrons, args.calibration)
+    for kind in args.silence:
+        det.silenced(kind)   # a bad kind fails before any life is lived
+    result = assessment([_program(p) for p in args.programs], list(args.programs), det,
+                        load_arena(args.arena), args.steps, args.seed, args.trials, args.random,
+                        args.workers, args.vary, tuple(dict.fromkeys(args.silence)))
+    if args.plots:
+        result["plots"] = [str(distance_plot(result, args.plots))]
+    if not args.json:
+        result.pop("distance_curves")
     _json(result) if args.json else print(assessment_text(result))
 
 
@@ -326,6 +339,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--trials", type=int, default=20)
     sp.add_argument("--random", type=int, default=100, help="random programs to compare with")
     sp.add_argument("--seed", type=int, default=0, help="the evolution seed whose held-out trials to use")
+    sp.add_argument("--vary", default="none", metavar="none|lamps",
+                    help="lamps: every trial in a new lamp layout in the open (default: the arena as it is)")
+    sp.add_argument("--silence", action="append", default=[], metavar="target|obstacle",
+                    help="also run the programs with these detectors never firing (repeatable)")
+    sp.add_argument("--plots", metavar="DIR", help="write distance.png (the paper's Figure 8) into DIR")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     sp.add_argument("--perceptrons")
     sp.add_argument("--calibration")

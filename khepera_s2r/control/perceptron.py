@@ -34,6 +34,7 @@ OBSTACLE_RANGE_M = 0.03
 TARGET_RANGE_M = 0.4
 SECTORS = ("left", "right", "front", "back")   # order of IOL IOR IOF IOB and ITL ITR ITF ITB
 LEARNING_RATE = 0.1
+SILENCE = {"target": "IT", "obstacle": "IO"}   # --silence KIND: detectors by name prefix
 MISS_COST = 0.5
 DISTANCE_BINS_M = (0.0, 0.1, 0.2, 0.3, 0.4)   # recall of ITx by distance to the lamp
 
@@ -67,6 +68,15 @@ class Detectors:
     def masks(self, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
         """Decisions packed as an 8-bit mask per robot (bit k = CONDITIONS[k])."""
         return decision_mask(self.decide(proximity, light)[1])
+
+    def silenced(self, kind: str) -> "Detectors":
+        """These detectors with the target (ITx) or obstacle (IOx) ones never firing: the
+        ablation that tells a light seeker from a wall follower. Not for saving."""
+        if kind not in SILENCE:
+            raise InputError("--silence", f"{kind!r} is not one of {', '.join(SILENCE)}")
+        th = self.thresholds.astype(float).copy()
+        th[[k for k, c in enumerate(CONDITIONS) if c.startswith(SILENCE[kind])]] = np.inf
+        return replace(self, thresholds=th)
 
     def with_thresholds(self, thresholds, calibration: dict) -> "Detectors":
         meta = dict(self.meta, calibration=calibration)
@@ -260,6 +270,16 @@ def detection_report(det: "Detectors", x: np.ndarray, t: np.ndarray, dist: np.nd
     return rep
 
 
+def delta_rule(x: np.ndarray, t: np.ndarray, epochs: int, order: np.random.Generator,
+               rate: float = LEARNING_RATE) -> np.ndarray:
+    """Widrow-Hoff: per frame, in a new random order every epoch, w += rate (t - w.x) x."""
+    w = np.zeros((t.shape[1], x.shape[1]))
+    for _ in range(epochs):
+        for i in order.permutation(len(x)):
+            w += rate * (t[i] - w @ x[i])[:, None] * x[i]
+    return w
+
+
 def train(arena, samples: int, seed: int, epochs: int = 100,
           held_out: float = 0.2) -> tuple[Detectors, dict]:
     """Sample labelled frames, train by the delta rule w += 0.1 (t - o) x, targets +-1, fit the
@@ -271,12 +291,7 @@ def train(arena, samples: int, seed: int, epochs: int = 100,
     frames_seed, order_seed, ambient_seed = np.random.SeedSequence(seed).spawn(3)
     x, t, dist = sample_frames(arena, samples, frames_seed)
     n_train = int(round(samples * (1 - held_out)))
-    w = np.zeros((8, 16))
-    order_rng = np.random.default_rng(order_seed)
-    for _ in range(epochs):
-        for i in order_rng.permutation(n_train):
-            o = w @ x[i]
-            w += LEARNING_RATE * (t[i] - o)[:, None] * x[i]
+    w = delta_rule(x[:n_train], t[:n_train], epochs, np.random.default_rng(order_seed))
     if not np.isfinite(w).all() or math.isclose(float(np.abs(w).max()), 0.0):
         raise InputError("train-perceptrons", "the delta rule diverged or learnt nothing")
     thresholds = fit_thresholds(Detectors(w, np.zeros(8)).outputs(x[:n_train]), t[:n_train])

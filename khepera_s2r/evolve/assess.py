@@ -1,45 +1,112 @@
-"""How good is a program? Mean hits and collisions on held-out start poses and seeds, beside
-random programs of the same language (the quality check of an evolved champion)."""
+"""How good is a program, and how does it do it? Mean hits and collisions on held-out trials
+(the fixed arena, or new lamp layouts in the open), beside random programs of the same language;
+the same programs with their target or obstacle detectors silenced (the ablation that tells a
+light seeker from a wall follower); the median time to the first hit and the distance to the
+nearest lamp over time (the paper's Figure 8), both from starts at least FAR_START_M from every lamp."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
 from ..control.program import ramped_half_and_half
 from ..seeding import rng
 from .executors import local_pool
-from .loop import assess
+from .loop import OPEN_START_M, assess
 
 RANDOM_STREAM = 1_000_002
+FAR_START_M = OPEN_START_M
+
+
+def _first_hit_s(first_hit: np.ndarray, far: np.ndarray, period_s: float) -> float | None:
+    """Median seconds to the first hit over the far starts (a life without a hit counts as
+    never); None when there is no far start."""
+    if not far.any():
+        return None
+    t = np.where(first_hit[far] >= 0, first_hit[far] * period_s, np.inf)
+    return float(np.median(t))
 
 
 def assessment(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
-               n_random: int = 100, workers: int = 1) -> dict:
+               n_random: int = 100, workers: int = 1, vary: str = "none",
+               silence: tuple[str, ...] = (), period_s: float = 0.1) -> dict:
     rand = ramped_half_and_half(rng(np.random.SeedSequence(seed), RANDOM_STREAM), n_random) if n_random else []
     pool = local_pool(workers) if workers > 1 else None
+    variants = [(None, detectors)] + [(kind, detectors.silenced(kind)) for kind in silence]
+    curves = {}
+    rows = []
     try:
-        r = assess(list(programs) + rand, detectors, arena, steps, seed, trials,
-                   executor=pool, workers=workers)
+        r = None
+        for kind, det in variants:
+            suffix = f" ({kind} silenced)" if kind else ""
+            progs = list(programs) + (rand if not suffix else [])
+            r = assess(progs, det, arena, steps, seed, trials, period_s, pool, workers, vary=vary,
+                       track=True)
+            far = r["start_distance"] >= FAR_START_M
+            for i, (name, p) in enumerate(zip(names, programs)):
+                rows.append({"name": name + suffix, "program": str(p), "silenced": kind,
+                             "mean_hits": float(r["hits"][i].mean()),
+                             "mean_collisions": float(r["collisions"][i].mean()),
+                             "median_first_hit_s": _first_hit_s(r["first_hit"][i], far, period_s),
+                             "hits": r["hits"][i].tolist(), "collisions": r["collisions"][i].tolist()})
+                if far.any():
+                    curves[name + suffix] = r["distance"][i, far].mean(axis=0)
+            if not suffix and rand:
+                k = len(programs)
+                random_row = {"name": f"{n_random} random programs", "program": None, "silenced": None,
+                              "mean_hits": float(r["hits"][k:].mean()),
+                              "mean_collisions": float(r["collisions"][k:].mean()),
+                              "median_first_hit_s": _first_hit_s(r["first_hit"][k:].ravel(),
+                                                                 np.tile(far, n_random), period_s),
+                              "best_random_mean_hits": float(r["hits"][k:].mean(axis=1).max())}
+                if far.any():
+                    curves[random_row["name"]] = r["distance"][k:, far].mean(axis=(0, 1))
+        if rand:
+            rows.append(random_row)
     finally:
         if pool:
             pool.shutdown()
-    rows = [{"name": name, "program": str(p), "mean_hits": float(r["hits"][i].mean()),
-             "mean_collisions": float(r["collisions"][i].mean()),
-             "hits": r["hits"][i].tolist(), "collisions": r["collisions"][i].tolist()}
-            for i, (name, p) in enumerate(zip(names, programs))]
-    if rand:
-        k = len(programs)
-        rows.append({"name": f"{n_random} random programs", "program": None,
-                     "mean_hits": float(r["hits"][k:].mean()),
-                     "mean_collisions": float(r["collisions"][k:].mean()),
-                     "best_random_mean_hits": float(r["hits"][k:].mean(axis=1).max())})
-    return {"arena": arena.name, "steps": steps, "trials": trials, "seed": seed, "rows": rows}
+    far_starts = int((r["start_distance"] >= FAR_START_M).sum())
+    return {"arena": arena.name, "layouts": "random lamps in the open" if vary == "lamps" else "fixed",
+            "steps": steps, "trials": trials, "seed": seed, "far_starts": far_starts, "rows": rows,
+            "distance_curves": {k: v.round(4).tolist() for k, v in curves.items()}, "period_s": period_s}
 
 
 def assessment_text(result: dict) -> str:
-    lines = [f"{result['trials']} held-out trials of {result['steps']} steps in {result['arena']} "
-             f"(seed {result['seed']})", f"{'program':<40} {'mean hits':>10} {'mean collisions':>16}"]
+    where = (f"{result['arena']} with new lamp layouts in the open" if result["layouts"] != "fixed"
+             else result["arena"])
+    lines = [f"{result['trials']} held-out trials of {result['steps']} steps in {where} "
+             f"(seed {result['seed']}); first hit over the {result['far_starts']} starts "
+             f">= {FAR_START_M:.1f} m from every lamp",
+             f"{'program':<48} {'mean hits':>10} {'mean collisions':>16} {'median first hit':>17}"]
     for row in result["rows"]:
-        name = row["name"] if len(row["name"]) <= 40 else "..." + row["name"][-37:]
-        lines.append(f"{name:<40} {row['mean_hits']:>10.2f} {row['mean_collisions']:>16.2f}")
+        name = row["name"] if len(row["name"]) <= 48 else "..." + row["name"][-45:]
+        t = row["median_first_hit_s"]
+        first = "-" if t is None else ("never" if not np.isfinite(t) else f"{t:.1f} s")
+        lines.append(f"{name:<48} {row['mean_hits']:>10.2f} {row['mean_collisions']:>16.2f} {first:>17}")
     return "\n".join(lines)
+
+
+def distance_plot(result: dict, out_dir: str | Path) -> Path:
+    """The paper's Figure 8: distance to the nearest lamp over time, mean over the far starts."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, curve in result["distance_curves"].items():
+        t = np.arange(len(curve)) * result["period_s"]
+        ax.plot(t, curve, lw=1.2 if "random" not in name else 0.8,
+                ls="--" if "random" in name or "silenced" in name else "-", label=name[-40:])
+    ax.set(xlabel="time (s)", ylabel="distance to the nearest lamp (m)", ylim=(0, None),
+           title=f"Mean over {result['far_starts']} starts >= {FAR_START_M:.1f} m from every lamp "
+                 f"({result['arena']}, {'new layouts' if result['layouts'] != 'fixed' else 'fixed'})")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "distance.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

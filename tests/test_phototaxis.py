@@ -1,0 +1,146 @@
+"""Phototaxis: evolution over random lamp layouts (--vary lamps, --trials), champion selection on
+validation layouts, and the tools that tell a light seeker from a wall follower (--silence, first
+hit, distance over time)."""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from khepera_s2r.control.perceptron import load_detectors
+from khepera_s2r.control.program import Program
+from khepera_s2r.evolve.assess import assessment, distance_plot
+from khepera_s2r.evolve.fitness import Life, evaluate
+from khepera_s2r.evolve.loop import (LAYOUT_APART_M, LAYOUT_WALL_M, OPEN_START_M, OPEN_WALL_M,
+                                     Evolution, Settings, generation_lives, held_out_lives,
+                                     lamp_layout, validation_lives)
+from khepera_s2r.evolve.run import run
+from khepera_s2r.seeding import child
+from khepera_s2r.sim.arena import load_arena
+
+ARENA = load_arena("paper")
+PROGRAMS = Path(__file__).resolve().parent.parent / "khepera_s2r" / "control" / "programs"
+DET = load_detectors()
+VARY = Settings(population=10, generations=3, steps=100, seed=5, vary="lamps", trials=2)
+
+
+def _wall_gap(arena, x, y):
+    return min(x, y, arena.width_m - x, arena.height_m - y)
+
+
+def test_layouts_keep_their_distances_and_come_from_their_stream():
+    root = np.random.SeedSequence(3)
+    xs = []
+    for k in range(200):
+        room = lamp_layout(ARENA, child(root, k))
+        (a, b) = [(lp.x_m, lp.y_m) for lp in room.lamps]
+        assert min(_wall_gap(room, *a), _wall_gap(room, *b)) >= LAYOUT_WALL_M
+        assert np.hypot(a[0] - b[0], a[1] - b[1]) >= LAYOUT_APART_M
+        assert [(lp.intensity, lp.radius_m, lp.on) for lp in room.lamps] == \
+            [(lp.intensity, lp.radius_m, lp.on) for lp in ARENA.lamps]
+        xs += [a[0], b[0]]
+        assert room == lamp_layout(ARENA, child(root, k))   # same stream, same layout
+    # spread over the whole arena, the open middle included
+    assert min(xs) < 0.2 and max(xs) > 0.8 and sum(0.4 < x < 0.6 for x in xs) > 40
+
+
+def test_generation_lives_share_a_layout_per_trial_and_vary_between_generations():
+    lives = generation_lives(VARY, ARENA, 0)
+    assert len(lives) == 2 and len(lives[0][2]) == VARY.population
+    assert lives[0][0].lamps != lives[1][0].lamps
+    assert generation_lives(VARY, ARENA, 1)[0][0].lamps != lives[0][0].lamps
+    # a fixed-arena run keeps the paper's streams and arena
+    fixed = generation_lives(Settings(population=10, seed=5), ARENA, 4)
+    assert len(fixed) == 1 and fixed[0][0] == ARENA
+    # three disjoint sets: evolution, validation, held-out test in the open
+    val = {r.lamps for r, _, _ in validation_lives(5, ARENA)}
+    test = held_out_lives(5, ARENA, 20, "lamps")
+    evo = {generation_lives(VARY, ARENA, g)[k][0].lamps for g in range(20) for k in range(2)}
+    assert not (val & evo) and not ({r.lamps for r, _, _ in test} & (val | evo))
+    for room, pose, _ in test:
+        for lp in room.lamps:
+            assert _wall_gap(room, lp.x_m, lp.y_m) >= OPEN_WALL_M
+            assert np.hypot(lp.x_m - pose[0], lp.y_m - pose[1]) >= OPEN_START_M
+
+
+def _history(d):
+    return [row[:-1] for row in csv.reader(open(d / "history.csv"))]   # all but the seconds
+
+
+def test_vary_lamps_same_with_one_or_two_workers_and_after_resume(tmp_path):
+    a = run(VARY, ARENA, DET, tmp_path / "a", workers=1, progress=False)
+    b = run(VARY, ARENA, DET, tmp_path / "b", workers=2, progress=False)
+    evo = Evolution(VARY, ARENA, DET, tmp_path / "c")
+    (tmp_path / "c").mkdir()
+    evo.start()
+    evo.step()          # one generation, then "killed": only the checkpoint survives
+    c = run(VARY, ARENA, DET, tmp_path / "c", resume=True, progress=False)
+    assert a == b == c
+    assert _history(tmp_path / "a") == _history(tmp_path / "b") == _history(tmp_path / "c")
+    # the champion was chosen on validation layouts and tested on a third set
+    assert a["validation"]["trials"] == 20 and 1 <= a["validation"]["candidates"] <= 10
+    assert a["hits"] == a["validation"]["mean_hits"]
+    assert a["held_out"]["trials"] == 20 and "layouts" in a["held_out"]
+    assert a["settings"]["vary"] == "lamps" and a["settings"]["trials"] == 2
+    for name in ("fitness.png", "hits_collisions.png", "trajectory.png", "evolution.mcap"):
+        assert (tmp_path / "a" / name).stat().st_size > 0
+
+
+def test_the_validation_score_is_the_best_candidates(tmp_path):
+    evo = Evolution(VARY, ARENA, DET, tmp_path)
+    evo.start()
+    while not evo.done():
+        evo.step()
+    cands = evo.candidates()
+    assert len(set(cands)) == len(cands) and str(cands[0]) == evo.history[-1].best_program
+    champ, val = evo.select()
+    assert champ in cands
+    assert val["mean_hits"] == max(val["candidate_mean_hits"]) or val["fitness"] <= 1.0
+
+
+def test_silenced_targets_make_an_itx_program_its_else_leaf():
+    """A program of only ITx nodes with its target detectors silenced lives exactly the life of
+    its else-leaf; unsilenced it lives another one."""
+    itx = Program.parse("(ITF MF (ITL TL (ITB RM (ITR ST TR))))")
+    leaf = Program.parse("TR")
+    life = Life(ARENA, 400)
+    pose = np.array([0.3, 0.7, -30.0])   # facing the lamp at (0.15, 0.85)
+    seeds = [np.random.SeedSequence(1)] * 2
+    quiet = evaluate([itx, leaf], DET.silenced("target"), life, pose, seeds, record=(0, 1))
+    loud = evaluate([itx, leaf], DET, life, pose, seeds, record=(0, 1))
+    assert np.array_equal(quiet.paths[0], loud.paths[1])
+    assert not np.array_equal(loud.paths[0], loud.paths[1])
+    obstacle = DET.silenced("obstacle")
+    assert np.isinf(obstacle.thresholds[:4]).all() and np.isfinite(obstacle.thresholds[4:]).all()
+
+
+def test_assess_rows_first_hit_and_distance_plot(tmp_path):
+    shuttle = Program.load(PROGRAMS / "light_shuttle.sexp")
+    res = assessment([shuttle], ["shuttle"], DET, ARENA, 600, 0, trials=3, n_random=2,
+                     vary="lamps", silence=("target", "obstacle"))
+    names = [r["name"] for r in res["rows"]]
+    assert names == ["shuttle", "shuttle (target silenced)", "shuttle (obstacle silenced)",
+                     "2 random programs"]
+    row = res["rows"][0]
+    assert res["far_starts"] == 3 and row["mean_hits"] > 0
+    first = row["median_first_hit_s"]
+    assert 0 < first < 60
+    curve = np.array(res["distance_curves"]["shuttle"])
+    assert len(curve) == 601 and curve[0] >= OPEN_START_M and curve.min() < 0.1
+    assert res["rows"][1]["mean_hits"] < row["mean_hits"]
+    assert distance_plot(res, tmp_path).stat().st_size > 0
+
+
+@pytest.mark.parametrize("args", [("evolve", "--vary", "walls"), ("evolve", "--trials", "0"),
+                                  ("assess", "PROG", "--silence", "nothing"),
+                                  ("assess", "PROG", "--vary", "walls"),
+                                  ("assess", "PROG", "--trials", "0")])
+def test_bad_values_get_one_line_and_exit_2(args, cli, tmp_path):
+    prog = tmp_path / "p.sexp"
+    prog.write_text("MF\n")
+    args = [str(prog) if a == "PROG" else a for a in args]
+    proc = cli(*args, "--out" if args[0] == "evolve" else "--random", tmp_path / "o" if args[0] == "evolve" else 0)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
