@@ -74,13 +74,14 @@ def cmd_bench(args) -> None:
 
 def cmd_train(args) -> None:
     from .control.perceptron import report_text, train
+    from .errors import InputError
     from .sim.arena import load_arena
 
     from pathlib import Path
 
     out = Path(args.out or f"calibration/trained-{args.arena}-seed{args.seed}.json")
     if out.exists() and not args.force:
-        raise KheperaError(f"{out} exists; pass --force to replace it")
+        raise InputError(out, "exists; pass --force to replace it")
     arena = load_arena(args.arena)
     det, report = train(arena, args.samples, args.seed, args.epochs)
     det.meta["training"]["arena_source"] = str(args.arena)
