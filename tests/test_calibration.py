@@ -32,8 +32,11 @@ SPOTS = ((0.35, 0.5), (0.65, 0.5), (0.5, 0.65))   # a few spots away from the wa
 SPIN_SPEED = 2        # as `record --motion spin`: about one turn in 10 s
 PERIOD_NS = 100_000_000
 BEARING_DEG = {"target-front": 0, "target-left": 90, "target-right": -90, "target-back": 180}
-# The champion of `khepera-s2r evolve` with the default settings (seed 0, 100 generations of
-# 100, 2000 steps; calibration/default.json): held-out mean 8.85 hits in `paper`.
+# A wall follower, the champion of `khepera-s2r evolve` (seed 0, 100 generations of 100, 2000
+# steps) with the perceptrons it was evolved with (CHAMPION_PERCEPTRONS, the 1000-frame training
+# that calibration/default.json replaced): held-out mean 8.85 hits in `paper`. A fixed pair for the
+# tests of what a calibration gives back to a program that relies on its obstacle detectors.
+CHAMPION_PERCEPTRONS = ROOT / "tests" / "data" / "champion-perceptrons.json"
 CHAMPION = (
     "(PROG2 (ITF (ITF (IOB (ITR (IOR (IOF RM (ITR MF TL)) (IOF (ITL (ITB MF MF) RM) (ITB (ITB RM "
     "MF) (IOF TL MF)))) (ITB (IOF RM TL) (ITB (ITL TL MF) MF))) (ITR (IOR (ITF ST ST) (ITL TL "
@@ -283,8 +286,8 @@ def _hits(program, det, room, steps, trials):
 def test_calibrated_champion_gets_clearly_more_hits_in_the_window_room(rec, tmp_path):
     champion = Program.parse(CHAMPION)
     room = load_arena("window")
-    cal = calibrate([rec["window"]], tmp_path / "window.json").detectors
-    before = _hits(champion, _default(), room, 1000, 4)   # 1.0 when measured
+    cal = calibrate([rec["window"]], tmp_path / "window.json", perceptrons=CHAMPION_PERCEPTRONS).detectors
+    before = _hits(champion, Detectors.load(CHAMPION_PERCEPTRONS), room, 1000, 4)   # 1.0 when measured
     after = _hits(champion, cal, room, 1000, 4)           # 4.0, as in paper
     assert after >= before + 2.0
 
@@ -395,7 +398,7 @@ def test_end_to_end_fake_robot_record_calibrate_assess(tmp_path):
             assert r.returncode == 0, r.stderr
             recordings.append(out)
     cal = tmp_path / "window.json"
-    r = _cli("calibrate", *recordings, "--out", cal)
+    r = _cli("calibrate", *recordings, "--out", cal, "--perceptrons", CHAMPION_PERCEPTRONS)
     assert r.returncode == 0, r.stderr
     assert json.loads(cal.read_text())["calibration"]["method"]
     champion = tmp_path / "champion.sexp"
@@ -403,7 +406,7 @@ def test_end_to_end_fake_robot_record_calibrate_assess(tmp_path):
 
     def hits(*extra):
         r = _cli("assess", champion, "--arena", "window", "--random", 0, "--trials", 4,
-                 "--steps", 1000, "--workers", 1, "--json", *extra)
+                 "--steps", 1000, "--workers", 1, "--json", "--perceptrons", CHAMPION_PERCEPTRONS, *extra)
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout)["rows"][0]["mean_hits"]
 

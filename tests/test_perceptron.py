@@ -93,8 +93,10 @@ def test_itf_fires_on_a_lamp_ahead_within_30_cm_in_the_dark_room():
         ahead.append((x, y, to_lamp + rng.uniform(-45, 45)))
     w = World(PAPER, n)
     w.reset(np.array(ahead), np.random.SeedSequence(1).spawn(n))
-    assert det.decide(*w.read())[1][:, ITF].mean() >= 0.90
+    recall = det.decide(*w.read())[1][:, ITF].mean()
     w.close()
+    print(f"\nITF fires on a lamp ahead within 30 cm: {recall:.1%}")
+    assert recall >= 0.90
     anywhere = np.column_stack([rng.uniform(0.05, 0.95, n), rng.uniform(0.05, 0.95, n),
                                 rng.uniform(-180, 180, n)])
     for room, most in ((PAPER.with_lamps(False), 0.01), (PAPER, 0.08)):
@@ -102,6 +104,9 @@ def test_itf_fires_on_a_lamp_ahead_within_30_cm_in_the_dark_room():
         w.reset(anywhere, np.random.SeedSequence(2).spawn(n))
         dec, t = det.decide(*w.read())[1], labels(w)
         w.close()
+        false = [dec[t[:, k] < 0, k].mean() for k in range(4, 8)]
+        print(f"{room.name} lamps {'on' if room.lamps[0].on else 'off'}: false firings ITL ITR ITF ITB "
+              + " ".join(f"{v:.1%}" for v in false))
         assert all(dec[t[:, k] < 0, k].mean() <= most for k in range(4, 8)), room.name
 
 

@@ -144,3 +144,56 @@ def test_bad_values_get_one_line_and_exit_2(args, cli, tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+# ---- paper scale (slow): the README's phototaxis tables ------------------------------------------
+# `khepera-s2r evolve --vary lamps --seed 0` and `khepera-s2r evolve --seed 0` (defaults: 100 x 100 x
+# 2000), then `assess` as in the README. The figures are the README's; TOL is the stated tolerance
+# (the runs are deterministic, so only a change of the simulator or the perceptrons moves them).
+TOL = 0.5   # mean hits over 20 trials
+README = {   # (held-out open layouts, paper arena) mean hits, from the README tables
+    "vary": {"open": None, "paper": None, "open_target_silenced": None, "first_hit_s": None},
+    "fixed": {"open": None, "paper": None},
+    "shuttle_open": None, "random_open": None,
+}
+
+
+@pytest.fixture(scope="module")
+def paper_runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("paper-scale")
+    champs = {}
+    for name, vary in (("vary", "lamps"), ("fixed", "none")):
+        champs[name] = run(Settings(vary=vary), ARENA, DET, d / name, workers=2, progress=False)
+    return champs
+
+
+@pytest.mark.slow
+def test_paper_scale_vary_lamps_champion_seeks_the_light(paper_runs):
+    progs = [Program.parse(paper_runs["vary"]["program"]), Program.parse(paper_runs["fixed"]["program"]),
+             Program.load(PROGRAMS / "light_shuttle.sexp"), Program.load(PROGRAMS / "light_seeker.sexp")]
+    names = ["vary", "fixed", "shuttle", "seeker"]
+    opened = assessment(progs, names, DET, ARENA, 2000, 0, 20, 100, 2, vary="lamps",
+                        silence=("target", "obstacle"))
+    paper = assessment(progs[:2], names[:2], DET, ARENA, 2000, 0, 20, 0, 2)
+    rows = {r["name"]: r for r in opened["rows"]}
+    hits = {k: v["mean_hits"] for k, v in rows.items()}
+    print("\n" + "\n".join(f"{k}: {v:.2f}" for k, v in hits.items()))
+    vary, rand = hits["vary"], hits["100 random programs"]
+    assert vary == pytest.approx(README["vary"]["open"], abs=TOL)
+    assert hits["vary (target silenced)"] == pytest.approx(README["vary"]["open_target_silenced"], abs=TOL)
+    assert hits["fixed"] == pytest.approx(README["fixed"]["open"], abs=TOL)
+    assert hits["shuttle"] == pytest.approx(README["shuttle_open"], abs=TOL)
+    assert rand == pytest.approx(README["random_open"], abs=0.1)
+    # the bar: >= 8 hits, the hand-written seekers within the noise, 10x random,
+    # <= 30 % with its target detectors silenced, >= 6 in the paper arena, first hit <= 60 s
+    noise = 2 * np.std(rows["shuttle"]["hits"]) / np.sqrt(20)
+    assert vary >= 8 and vary >= max(hits["shuttle"], hits["seeker"]) - noise and vary >= 10 * rand
+    assert hits["vary (target silenced)"] <= 0.3 * vary
+    assert rows["vary"]["median_first_hit_s"] <= 60
+    assert rows["vary"]["median_first_hit_s"] == pytest.approx(README["vary"]["first_hit_s"], abs=5)
+    curve = np.array(opened["distance_curves"]["vary"])
+    assert curve[:300].mean() > curve[300:].mean() and curve[0] > 2 * curve[300:].mean()
+    p = {r["name"]: r["mean_hits"] for r in paper["rows"]}
+    assert p["vary"] >= 6 and p["vary"] == pytest.approx(README["vary"]["paper"], abs=TOL)
+    assert p["fixed"] == pytest.approx(README["fixed"]["paper"], abs=TOL)
+    assert paper_runs["vary"]["held_out"]["mean_hits"] == pytest.approx(vary)   # champion.json's test score
