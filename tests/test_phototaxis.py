@@ -197,3 +197,14 @@ def test_paper_scale_vary_lamps_champion_seeks_the_light(paper_runs):
     assert p["vary"] >= 6 and p["vary"] == pytest.approx(README["vary"]["paper"], abs=TOL)
     assert p["fixed"] == pytest.approx(README["fixed"]["paper"], abs=TOL)
     assert paper_runs["vary"]["held_out"]["mean_hits"] == pytest.approx(vary)   # champion.json's test score
+
+
+def test_assess_batches_the_trials_of_one_arena_bit_for_bit():
+    from khepera_s2r.evolve.loop import assess, held_out_trials
+    progs = [Program.load(PROGRAMS / "light_seeker.sexp"), Program.parse("(IOF TL MF)")]
+    got = assess(progs, DET, ARENA, 150, 2, trials=3, track=True)
+    for k, (pose, ss) in enumerate(held_out_trials(2, ARENA, 3)):
+        one = evaluate(progs, DET, Life(ARENA, 150), pose, [ss, ss], track=True)
+        assert list(got["hits"][:, k]) == list(one.hits)
+        assert list(got["collisions"][:, k]) == list(one.collisions)
+        assert np.array_equal(got["distance"][:, k], one.distance)

@@ -330,12 +330,20 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
     if track:
         out.update(first_hit=np.zeros((n, trials), int), distance=np.zeros((n, trials, steps + 1)),
                    start_distance=np.zeros(trials))
-    for k, (room, pose, ss) in enumerate(lives):
-        res = evaluate_population(programs, detectors, Life(room, steps, period_s), pose,
-                                  [ss] * n, executor, workers, track=track)
-        out["hits"][:, k], out["collisions"][:, k] = res.hits, res.collisions
-        if track:
-            out["first_hit"][:, k], out["distance"][:, k] = res.first_hit, res.distance
-            out["start_distance"][k] = min(np.hypot(lp.x_m - pose[0], lp.y_m - pose[1])
-                                           for lp in room.lamps if lp.on)
+    groups: dict[Arena, list[int]] = {}   # the trials of one arena live in one batched world
+    for k, (room, _, _) in enumerate(lives):
+        groups.setdefault(room, []).append(k)
+    for room, ks in groups.items():
+        poses = np.repeat([lives[k][1] for k in ks], n, axis=0)
+        res = evaluate_population(programs * len(ks), detectors, Life(room, steps, period_s), poses,
+                                  [lives[k][2] for k in ks for _ in range(n)], executor, workers,
+                                  track=track)
+        for j, k in enumerate(ks):
+            part = slice(j * n, (j + 1) * n)
+            out["hits"][:, k], out["collisions"][:, k] = res.hits[part], res.collisions[part]
+            if track:
+                out["first_hit"][:, k], out["distance"][:, k] = res.first_hit[part], res.distance[part]
+                pose = lives[k][1]
+                out["start_distance"][k] = min(np.hypot(lp.x_m - pose[0], lp.y_m - pose[1])
+                                               for lp in room.lamps if lp.on)
     return out
