@@ -151,10 +151,10 @@ def test_bad_values_get_one_line_and_exit_2(args, cli, tmp_path):
 # 2000), then `assess` as in the README. The figures are the README's; TOL is the stated tolerance
 # (the runs are deterministic, so only a change of the simulator or the perceptrons moves them).
 TOL = 0.5   # mean hits over 20 trials
-README = {   # (held-out open layouts, paper arena) mean hits, from the README tables
-    "vary": {"open": None, "paper": None, "open_target_silenced": None, "first_hit_s": None},
-    "fixed": {"open": None, "paper": None},
-    "shuttle_open": None, "random_open": None,
+README = {   # mean hits on the held-out open layouts and in the paper arena, from the README tables
+    "vary": {"open": 15.15, "paper": 7.20, "open_target_silenced": 0.10, "first_hit_s": 11.3},
+    "fixed": {"open": FIXED_OPEN, "paper": FIXED_PAPER},
+    "shuttle_open": 12.75, "random_open": 0.10,
 }
 
 
@@ -191,8 +191,8 @@ def test_paper_scale_vary_lamps_champion_seeks_the_light(paper_runs):
     assert hits["vary (target silenced)"] <= 0.3 * vary
     assert rows["vary"]["median_first_hit_s"] <= 60
     assert rows["vary"]["median_first_hit_s"] == pytest.approx(README["vary"]["first_hit_s"], abs=5)
-    curve = np.array(opened["distance_curves"]["vary"])
-    assert curve[:300].mean() > curve[300:].mean() and curve[0] > 2 * curve[300:].mean()
+    curve = np.array(opened["distance_curves"]["vary"])   # Figure 8: 0.45 m at the start, then 0.18
+    assert curve[0] >= 0.4 and curve[500:].mean() < 0.5 * curve[0]
     p = {r["name"]: r["mean_hits"] for r in paper["rows"]}
     assert p["vary"] >= 6 and p["vary"] == pytest.approx(README["vary"]["paper"], abs=TOL)
     assert p["fixed"] == pytest.approx(README["fixed"]["paper"], abs=TOL)

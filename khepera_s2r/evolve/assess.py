@@ -99,8 +99,11 @@ def distance_plot(result: dict, out_dir: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, curve in result["distance_curves"].items():
         t = np.arange(len(curve)) * result["period_s"]
+        path, _, rest = name.partition(" (")
+        label = f"{Path(path).parent.name}/{Path(path).stem}" if "/" in path else path
         ax.plot(t, curve, lw=1.2 if "random" not in name else 0.8,
-                ls="--" if "random" in name or "silenced" in name else "-", label=name[-40:])
+                ls="--" if "random" in name or "silenced" in name else "-",
+                label=label + (f" ({rest}" if rest else ""))
     ax.set(xlabel="time (s)", ylabel="distance to the nearest lamp (m)", ylim=(0, None),
            title=f"Mean over {result['far_starts']} starts >= {FAR_START_M:.1f} m from every lamp "
                  f"({result['arena']}, {'new layouts' if result['layouts'] != 'fixed' else 'fixed'})")
