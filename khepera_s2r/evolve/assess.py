@@ -107,7 +107,11 @@ def distance_plot(result: dict, out_dir: str | Path) -> Path:
     ax.set(xlabel="time (s)", ylabel="distance to the nearest lamp (m)", ylim=(0, None),
            title=f"Mean over {result['far_starts']} starts >= {FAR_START_M:.1f} m from every lamp "
                  f"({result['arena']}, {'new layouts' if result['layouts'] != 'fixed' else 'fixed'})")
-    ax.legend(fontsize=7)
+    if result["distance_curves"]:
+        ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, f"no start >= {FAR_START_M:.1f} m from every lamp", ha="center",
+                transform=ax.transAxes)
     fig.tight_layout()
     path = out / "distance.png"
     fig.savefig(path, dpi=100)
