@@ -153,7 +153,7 @@ def test_bad_values_get_one_line_and_exit_2(args, cli, tmp_path):
 TOL = 0.5   # mean hits over 20 trials
 README = {   # mean hits on the held-out open layouts and in the paper arena, from the README tables
     "vary": {"open": 15.15, "paper": 7.20, "open_target_silenced": 0.10, "first_hit_s": 11.3},
-    "fixed": {"open": None, "paper": None},   # filled from the fixed-arena run
+    "fixed": {"open": 15.10, "paper": 10.05},
     "shuttle_open": 12.75, "random_open": 0.10,
 }
 
