@@ -89,7 +89,8 @@ def _counts(text: str) -> list[int]:
 # ---- evolution ---------------------------------------------------------------------------------
 
 def cmd_train(args) -> None:
-    from .control.perceptron import train
+    from .sim.training import report_text, train
+    from .errors import InputError
     from .sim.arena import load_arena
 
     from pathlib import Path
@@ -98,11 +99,11 @@ def cmd_train(args) -> None:
     if out.exists() and not args.force:
         raise InputError(out, "exists; pass --force to replace it")
     arena = load_arena(args.arena)
-    det, accuracy = train(arena, args.samples, args.seed, args.epochs)
+    det, report = train(arena, args.samples, args.seed, args.epochs)
     det.meta["training"]["arena_source"] = str(args.arena)
     det.save(out)
     print(f"trained 8 detectors on {args.samples} frames in arena {arena.name} (seed {args.seed})")
-    print("held-out accuracy: " + "  ".join(f"{k} {v:.3f}" for k, v in accuracy.items()))
+    print(report_text(report))
     print(f"wrote {out}")
 
 
@@ -184,19 +185,37 @@ def cmd_evolve(args) -> None:
           f"{champ[score]} {score}, {champ['collisions']} collisions):")
     print(f"  {champ['program']}")
     h = champ["held_out"]
-    print(f"held-out ({h['trials']} trials): mean {score} {h['mean_' + score]:.2f}, "
-          f"mean collisions {h['mean_collisions']:.2f}")
+    if "validation" in champ:
+        v = champ["validation"]
+        print(f"chosen from {v['candidates']} programs on {v['trials']} validation layouts: "
+              f"mean {score} {v['mean_hits']:.2f}")
+    print(f"held-out ({h['trials']} trials{', new lamp layouts' if 'layouts' in h else ''}): "
+          f"mean {score} {h['mean_' + score]:.2f}, mean collisions {h['mean_collisions']:.2f}")
     print(f"results in {out}/")
 
 
 def cmd_assess(args) -> None:
     from .control.perceptron import load_detectors
-    from .evolve.assess import assessment, assessment_text
+    from .errors import InputError
+    from .evolve.assess import assessment, assessment_text, distance_plot
+    from .evolve.loop import VARY
     from .sim.arena import load_arena
 
-    result = assessment([_program(p) for p in args.programs], list(args.programs),
-                        load_detectors(args.perceptrons, args.calibration), load_arena(args.arena),
-                        args.steps, args.seed, args.trials, args.random, args.workers, args.task)
+    if args.vary not in VARY:
+        raise InputError("--vary", f"{args.vary!r} is not one of {', '.join(VARY)}")
+    if args.trials < 1:
+        raise InputError("--trials", f"{args.trials} is not a whole number of at least 1")
+    det = load_detectors(args.perceptrons, args.calibration)
+    for kind in args.silence:
+        det.silenced(kind)   # a bad kind fails before any life is lived
+    result = assessment([_program(p) for p in args.programs], list(args.programs), det,
+                        load_arena(args.arena), args.steps, args.seed, args.trials, args.random,
+                        args.workers, args.vary, tuple(dict.fromkeys(args.silence)),
+                        task=args.task)
+    if args.plots:
+        result["plots"] = [str(distance_plot(result, args.plots))]
+    if not args.json:
+        result.pop("distance_curves")
     _json(result) if args.json else print(assessment_text(result))
 
 
@@ -455,7 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
     # evolution commands
     sp = add("train-perceptrons", cmd_train, "train the eight condition perceptrons on simulated frames")
     sp.add_argument("--arena", default="paper")
-    sp.add_argument("--samples", type=int, default=1000)
+    sp.add_argument("--samples", type=int, default=2000)
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--epochs", type=int, default=100, help="passes of the delta rule over the data")
     sp.add_argument("--out", help="default calibration/trained-ARENA-seedS.json; "
@@ -492,6 +511,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     task(sp, default=None)
+    sp.add_argument("--vary", metavar="none|lamps",
+                    help="lamps: a random lamp layout every generation, champion chosen on "
+                    "validation layouts (default none: the arena as it is)")
+    sp.add_argument("--trials", type=int, metavar="K",
+                    help="lives per program per generation; fitness is their mean (default 1)")
 
     sp = add("assess", cmd_assess, "compare programs on held-out trials against random programs")
     sp.add_argument("programs", nargs="+", help=".sexp programs or champion.json files")
@@ -500,6 +524,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--trials", type=int, default=20)
     sp.add_argument("--random", type=int, default=100, help="random programs to compare with")
     sp.add_argument("--seed", type=int, default=0, help="the evolution seed whose held-out trials to use")
+    sp.add_argument("--vary", default="none", metavar="none|lamps",
+                    help="lamps: every trial in a new lamp layout in the open (default: the arena as it is)")
+    sp.add_argument("--silence", action="append", default=[], metavar="target|obstacle",
+                    help="also run the programs with these detectors never firing (repeatable)")
+    sp.add_argument("--plots", metavar="DIR", help="write distance.png (the paper's Figure 8) into DIR")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     sp.add_argument("--perceptrons")
     sp.add_argument("--calibration")

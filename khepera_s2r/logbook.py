@@ -114,9 +114,12 @@ _ENTITY = _obj("foxglove.SceneEntity", timestamp=_TIME, frame_id=_STR, id=_STR, 
                **{k: _arr(v) for k, v in _PRIMITIVES.items()})
 _DELETION = _obj("foxglove.SceneEntityDeletion", timestamp=_TIME, type=_INT, id=_STR)
 _POSE2D = _null(_obj(x_m=_NUM, y_m=_NUM, heading_deg=_NUM))
+# the speed read-back and line use came later: a log without them still reads
 _LINK = _null(_obj(round_trips=_INT, retries=_INT, errors=_INT, latency_ms_p50=_NUM,
                    latency_ms_p95=_NUM, latency_ms_max=_NUM, speed_checks=_INT, repairs=_INT,
-                   line_use=_NUM))
+                   line_use=_NUM) | {"required": ["round_trips", "retries", "errors",
+                                                  "latency_ms_p50", "latency_ms_p95",
+                                                  "latency_ms_max"]})
 _EIGHT_INTS, _EIGHT_NUMS = _arr(_INT, 8), _arr(_NUM, 8)
 
 SCHEMAS: dict[str, dict] = {
@@ -130,8 +133,7 @@ SCHEMAS: dict[str, dict] = {
         "khepera_s2r.Generation", generation=_INT, best_fitness=_NUM, mean_fitness=_NUM,
         median_fitness=_NUM, mean_hits=_NUM, best_hits=_NUM, mean_collisions=_NUM, seconds=_NUM),
     "khepera_s2r.Frame": _obj("khepera_s2r.Frame", t_ns=_INT, proximity=_EIGHT_INTS,
-                              light=_EIGHT_INTS,
-                              label={"type": "string", "enum": list(FRAME_LABELS)}),
+                              light=_EIGHT_INTS, label=_STR),   # one of FRAME_LABELS
     "khepera_s2r.Track": _obj("khepera_s2r.Track", t_ns=_INT, frame=_INT, tracked=_BOOL,
                               pose=_POSE2D, quality=_NUM, anchors=_INT,
                               reprojection_px=_null(_NUM), camera_moved=_BOOL),

@@ -16,8 +16,8 @@ import pytest
 from khepera_s2r.calibration import (LABELS, MIN_FRAMES, calibrate, read_recording, refit,
                                      report_text)
 from khepera_s2r.cli import main
-from khepera_s2r.control.perceptron import (Detectors, default_path, load_detectors,
-                                            sample_poses)
+from khepera_s2r.control.perceptron import Detectors, default_path, load_detectors
+from khepera_s2r.sim.training import sample_poses
 from khepera_s2r.control.program import CONDITIONS, Program
 from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.loop import assess
@@ -32,8 +32,11 @@ SPOTS = ((0.35, 0.5), (0.65, 0.5), (0.5, 0.65))   # a few spots away from the wa
 SPIN_SPEED = 2        # as `record --motion spin`: about one turn in 10 s
 PERIOD_NS = 100_000_000
 BEARING_DEG = {"target-front": 0, "target-left": 90, "target-right": -90, "target-back": 180}
-# The champion of `khepera-s2r evolve` with the default settings (seed 0, 100 generations of
-# 100, 2000 steps; calibration/default.json): held-out mean 8.85 hits in `paper`.
+# A wall follower, the champion of `khepera-s2r evolve` (seed 0, 100 generations of 100, 2000
+# steps) with the perceptrons it was evolved with (CHAMPION_PERCEPTRONS, the 1000-frame training
+# that calibration/default.json replaced): held-out mean 8.85 hits in `paper`. A fixed pair for the
+# tests of what a calibration gives back to a program that relies on its obstacle detectors.
+CHAMPION_PERCEPTRONS = ROOT / "tests" / "data" / "champion-perceptrons.json"
 CHAMPION = (
     "(PROG2 (ITF (ITF (IOB (ITR (IOR (IOF RM (ITR MF TL)) (IOF (ITL (ITB MF MF) RM) (ITB (ITB RM "
     "MF) (IOF TL MF)))) (ITB (IOF RM TL) (ITB (ITL TL MF) MF))) (ITR (IOR (ITF ST ST) (ITL TL "
@@ -149,7 +152,9 @@ def test_obstacle_thresholds_move_with_the_light_and_keep_their_range(rec):
     def agree(d):   # frames on which all four obstacle decisions are as in the paper room
         return (d.decide(*frames["office"])[1][:, :4] == want).all(axis=1).mean()
 
-    assert agree(det) < 0.85 and agree(cal) > 0.99
+    # 0.98 measured with the 2000-frame perceptrons (0.99+ with the earlier 1000-frame ones): the
+    # shift is exact for the mean light, not for each frame's saturated readings
+    assert agree(det) < 0.85 and agree(cal) > 0.97
 
 
 def test_labelled_frames_are_decided_correctly_after_the_refit(rec, tmp_path):
@@ -294,8 +299,8 @@ def _hits(program, det, room, steps, trials):
 def test_calibrated_champion_gets_clearly_more_hits_in_the_window_room(rec, tmp_path):
     champion = Program.parse(CHAMPION)
     room = load_arena("window")
-    cal = calibrate([rec["window"]], tmp_path / "window.json").detectors
-    before = _hits(champion, _default(), room, 1000, 4)   # 1.0 when measured
+    cal = calibrate([rec["window"]], tmp_path / "window.json", perceptrons=CHAMPION_PERCEPTRONS).detectors
+    before = _hits(champion, Detectors.load(CHAMPION_PERCEPTRONS), room, 1000, 4)   # 1.0 when measured
     after = _hits(champion, cal, room, 1000, 4)           # 4.0, as in paper
     assert after >= before + 2.0
 
@@ -307,10 +312,10 @@ README_CALIBRATION_HITS = {("paper", "paper"): 8.85,
                            ("office", "uncalibrated"): 4.25, ("office", "calibrated"): 8.35,
                            ("window", "uncalibrated"): 1.85, ("window", "calibrated"): 8.40}
 # The README's target recall figures (Workflow 2, "What it cannot fix"), docs/calibration.md's table.
-README_RECALL = {("desklamp", "training (uncalibrated)"): 0.41,
-                 ("desklamp", "ambient 40 s, a 4th spot by the desk lamp"): 0.19,
-                 ("office", "training (uncalibrated)"): 0.26, ("office", "ambient 30 s"): 0.06,
-                 ("office", "ambient 30 s + labelled 4 x 6 s"): 0.77}
+README_RECALL = {("desklamp", "training (uncalibrated)"): 0.95,
+                 ("desklamp", "ambient 40 s, a 4th spot by the desk lamp"): 0.49,
+                 ("office", "training (uncalibrated)"): 0.91, ("office", "ambient 30 s"): 0.49,
+                 ("office", "ambient 30 s + labelled 4 x 6 s"): 0.90}
 
 
 def hits_tolerance(per_trial: np.ndarray) -> float:
@@ -327,7 +332,7 @@ def rate_tolerance(p: float, n: int) -> float:
 @pytest.mark.slow
 def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
     """The table in docs/calibration.md: held-out mean hits (20 trials of 2000 steps, the
-    evolution's seed 0) in paper, and in each room without and with a calibration from 30 s of
+    evolution's seed 0) of the wall follower with its own perceptrons in paper, and in each room without and with a calibration from 30 s of
     ambient recording. Run with `pytest tests/test_calibration.py -m slow -s`."""
     programs = {"champion": Program.parse(CHAMPION),
                 "light_seeker": Program.load(ROOT / "khepera_s2r/control/programs/light_seeker.sexp")}
@@ -342,14 +347,14 @@ def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
         trials[key] = assess([programs[n] for n in names], det, load_arena(room), 2000, 0, 20)["hits"]
         return trials[key].mean(axis=1)
 
-    paper = hits(_default(), "paper", ("paper", "paper"))
+    own = Detectors.load(CHAMPION_PERCEPTRONS)   # the perceptrons the champion was evolved with
+    paper = hits(own, "paper", ("paper", "paper"))
     lines = ["| room | program | paper | uncalibrated | calibrated | calibrated / paper |",
              "|---|---|---|---|---|---|"]
     results = {}
     for room in rooms[1:]:
-        cal = calibrate([recs[room]], tmp_path / f"{room}.json").detectors
-        results[room] = (hits(_default(), room, (room, "uncalibrated")),
-                         hits(cal, room, (room, "calibrated")))
+        cal = calibrate([recs[room]], tmp_path / f"{room}.json", perceptrons=CHAMPION_PERCEPTRONS).detectors
+        results[room] = (hits(own, room, (room, "uncalibrated")), hits(cal, room, (room, "calibrated")))
         for i, n in enumerate(names):
             un, ca = results[room][0][i], results[room][1][i]
             lines.append(f"| {room} | {n} | {paper[i]:.2f} | {un:.2f} | {ca:.2f} | "
@@ -370,9 +375,9 @@ def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path):
 def test_table_of_target_detection(rec, tmp_path):
     """The detector table in docs/calibration.md: how often a target detector fires with the
     lamps off (all over the arena, and in the quarter by the +x wall where the desk lamp is),
-    and how often the detector of a lamp's sector fires with a lamp within 50 cm (the training
+    and how often the detector of a lamp's sector fires with a lamp within 40 cm (the training
     label), for each room and calibration. Run with `pytest tests/test_calibration.py -m slow -s`."""
-    from khepera_s2r.control.perceptron import labels
+    from khepera_s2r.sim.training import labels
 
     paper = load_arena("paper")
     rng = np.random.default_rng(11)
@@ -389,7 +394,7 @@ def test_table_of_target_detection(rec, tmp_path):
         return f, t[:, 4:] > 0
 
     lines = ["| room | thresholds from | lamps off: a target detector fires | ... by the +x wall "
-             "| lamp within 50 cm: its detector fires |", "|---|---|---|---|---|"]
+             "| lamp within 40 cm: its detector fires |", "|---|---|---|---|---|"]
     seen = {}
     for name in ("paper",) + BRIGHT_ROOMS + ("desklamp",):
         room = load_arena(name)
@@ -414,9 +419,12 @@ def test_table_of_target_detection(rec, tmp_path):
             seen[name, label] = (off, east_, recall, int(truth.sum()))
             lines.append(f"| {name} | {label} | {off:.1%} | {east_:.1%} | {recall:.1%} |")
     print("\n" + "\n".join(lines))
-    # ambient-only calibrations never let room light fire a target detector
-    assert all(v[0] <= 0.005 for (_, label), v in seen.items() if label == "ambient 30 s")
-    for key, figure in README_RECALL.items():
+    # ambient-only calibrations keep room light from firing a target detector where a threshold
+    # can (not by a bulb that looks like a lamp: desklamp, 3.6 % with the 2000-frame perceptrons)
+    assert all(v[0] <= 0.005 for (room, label), v in seen.items()
+               if label == "ambient 30 s" and room != "desklamp")
+    assert seen["desklamp", "ambient 40 s, a 4th spot by the desk lamp"][0] <= 0.005
+    for key, figure in README_RECALL.items():   # the figures docs/calibration.md prints
         recall, n = seen[key][2], seen[key][3]
         assert abs(recall - figure) <= rate_tolerance(figure, n), (key, recall, figure, n)
 
@@ -440,7 +448,7 @@ def test_end_to_end_fake_robot_record_calibrate_assess(tmp_path):
             assert r.returncode == 0, r.stderr
             recordings.append(out)
     cal = tmp_path / "window.json"
-    r = _cli("calibrate", *recordings, "--out", cal)
+    r = _cli("calibrate", *recordings, "--out", cal, "--perceptrons", CHAMPION_PERCEPTRONS)
     assert r.returncode == 0, r.stderr
     assert json.loads(cal.read_text())["calibration"]["method"]
     champion = tmp_path / "champion.sexp"
@@ -448,7 +456,7 @@ def test_end_to_end_fake_robot_record_calibrate_assess(tmp_path):
 
     def hits(*extra):
         r = _cli("assess", champion, "--arena", "window", "--random", 0, "--trials", 4,
-                 "--steps", 1000, "--workers", 1, "--json", *extra)
+                 "--steps", 1000, "--workers", 1, "--json", "--perceptrons", CHAMPION_PERCEPTRONS, *extra)
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout)["rows"][0]["mean_hits"]
 

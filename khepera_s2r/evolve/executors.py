@@ -17,21 +17,25 @@ from .fitness import Results, evaluate
 
 
 def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
-                        workers: int = 1) -> Results:
+                        workers: int = 1, track: bool = False) -> Results:
     """``evaluate`` over ``workers`` parts, in this process when there is no executor. The parts
     interleave the robots (robot i goes to part i mod k), so that the robots that cost more
     (those near walls and lamp posts, often copies of one parent) are spread evenly."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(pose, float), (n, 3))
     if executor is None or workers <= 1 or n < 2:
-        return evaluate(programs, detectors, life, poses, seeds)
+        return evaluate(programs, detectors, life, poses, seeds, track=track)
     k = min(workers, n)
-    futures = [executor.submit(evaluate, programs[i::k], detectors, life, poses[i::k], seeds[i::k])
-               for i in range(k)]
-    out = Results(np.zeros(n, int), np.zeros(n, int), np.zeros(n))
+    futures = [executor.submit(evaluate, programs[i::k], detectors, life, poses[i::k], seeds[i::k],
+                               (), track) for i in range(k)]
+    out = Results(np.zeros(n, int), np.zeros(n, int), np.zeros(n), {},
+                  np.zeros(n, int) if track else None,
+                  np.zeros((n, life.steps + 1)) if track else None)
     for i, f in enumerate(futures):
         r = f.result()
         out.hits[i::k], out.collisions[i::k], out.fitness[i::k] = r.hits, r.collisions, r.fitness
+        if track:
+            out.first_hit[i::k], out.distance[i::k] = r.first_hit, r.distance
     return out
 
 

@@ -15,7 +15,7 @@ from ..control.program import CompiledBatch, Program, wheel_speeds_batch
 from ..seeding import CONTROL, NoiseBank, child
 from ..sim.arena import Arena
 from ..sim.world import World
-from ..tasks import lamp_fitness as fitness, make_task  # noqa: F401  (fitness: the paper's formula)
+from ..tasks import LampTask, lamp_fitness as fitness, make_task  # noqa: F401  (the paper's formula)
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,8 @@ class Results:
     collisions: np.ndarray
     fitness: np.ndarray
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses
+    first_hit: np.ndarray | None = None    # (N,) step of the first hit, -1 for none (track=True)
+    distance: np.ndarray | None = None     # (N, steps + 1) to the nearest lit lamp (track=True)
 
 
 _local = threading.local()   # worlds kept between calls, per thread (Dask may run several)
@@ -54,9 +56,11 @@ def _world(arena: Arena, n: int, noise: bool) -> World:
 
 
 def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: np.ndarray,
-             seeds: list[np.random.SeedSequence], record: tuple[int, ...] = ()) -> Results:
+             seeds: list[np.random.SeedSequence], record: tuple[int, ...] = (),
+             track: bool = False) -> Results:
     """Live one life per program, all in lockstep in one world. ``poses`` (N, 3) or one pose for
-    all; ``seeds`` the life seed of each; ``record`` the indices whose paths to keep."""
+    all; ``seeds`` the life seed of each; ``record`` the indices whose paths to keep; ``track``
+    keeps the first hit's step and the distance to the nearest lit lamp at every step."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(poses, float), (n, 3))
     world = _world(life.arena, n, life.noise)
@@ -70,6 +74,12 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     paths = np.empty((len(rec), life.steps + 1, 3))
     if rec:
         paths[:, 0] = world.poses()[rec]
+    lamps = LampTask.for_arena(life.arena)   # for the distances a track keeps
+    if track:
+        first = np.full(n, -1)
+        dist = np.full((n, life.steps + 1), np.nan)
+        if len(lamps.lamps):
+            dist[:, 0] = lamps.distances(world.x, world.y).min(axis=1)
     for t in range(life.steps):
         prox, light = world.read()
         states, codes = batch.step(states, detectors.masks(prox, light))
@@ -78,6 +88,11 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
         task.step(world.x, world.y, world.advance(life.period_s).collision)
         if rec:
             paths[:, t + 1] = world.poses()[rec]
+        if track:
+            first = np.where((first < 0) & (task.score > 0), t + 1, first)
+            if len(lamps.lamps):
+                dist[:, t + 1] = lamps.distances(world.x, world.y).min(axis=1)
     return Results(task.score.copy(), world.collisions.copy(),
                    task.fitness(world.collisions, life.steps),
-                   {i: paths[k] for k, i in enumerate(rec)})
+                   {i: paths[k] for k, i in enumerate(rec)},
+                   first if track else None, dist if track else None)
