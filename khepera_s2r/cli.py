@@ -454,11 +454,20 @@ def build_parser() -> argparse.ArgumentParser:
         sp.set_defaults(fn=fn)
         return sp
 
-    def task(sp_, default="lamps"):
-        sp_.add_argument("--task", choices=("lamps", "avoid"), default=default,
-                         help="lamps: find the lamps (the paper's, the default); avoid: explore "
-                         "without collisions")
+    for section in (_simulator_commands, _evolution_commands, _hardware_commands,
+                    _calibration_commands, _review_commands, _camera_commands, _bench_commands):
+        section(add)
+    return ap
 
+
+def _task_option(sp, default="lamps"):
+    sp.add_argument("--task", choices=("lamps", "avoid"), default=default,
+                    help="lamps: find the lamps (the paper's, the default); avoid: explore "
+                    "without collisions")
+
+
+def _simulator_commands(add) -> None:
+    """The simulator: a sensor frame, the arenas."""
     sp = add("sense", cmd_sense, "print one sensor frame of the simulated robot at a pose")
     sp.add_argument("--pose", required=True, help="X,Y,DEG: metres from the lower-left inner corner, heading CCW from +x")
     sp.add_argument("--arena", default="paper", help="built-in arena name or arena TOML file")
@@ -471,7 +480,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true")
     sp.add_argument("--png", help="draw the arena from above into this PNG file")
 
-    # evolution commands
+
+def _evolution_commands(add) -> None:
+    """Evolution: perceptrons, one life, the generational loop, assessment."""
     sp = add("train-perceptrons", cmd_train, "train the eight condition perceptrons on simulated frames")
     sp.add_argument("--arena", default="paper")
     sp.add_argument("--samples", type=int, default=2000)
@@ -493,7 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--calibration", help="a room calibration file (refit thresholds)")
     sp.add_argument("--log", help="write the life to this MCAP file")
     sp.add_argument("--json", action="store_true")
-    task(sp)
+    _task_option(sp)
 
     sp = add("evolve", cmd_evolve, "evolve a controller (the paper's experiment by default)")
     # no defaults here: with --resume, an option left out is taken from the checkpoint
@@ -510,7 +521,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "checkpoint's settings")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    task(sp, default=None)
+    _task_option(sp, default=None)
     sp.add_argument("--vary", metavar="none|lamps",
                     help="lamps: a random lamp layout every generation, champion chosen on "
                     "validation layouts (default none: the arena as it is)")
@@ -533,9 +544,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--perceptrons")
     sp.add_argument("--calibration")
     sp.add_argument("--json", action="store_true")
-    task(sp)
+    _task_option(sp)
 
-    # hardware commands
+
+def _hardware_commands(add) -> None:
+    """The robot: the fake robot, deploy, record."""
     sp = add("fake-robot", cmd_fake_robot, "serve a simulated Khepera on a pseudo-terminal "
              "until SIGINT/SIGTERM; the first line printed is 'PORT /dev/pts/N'")
     sp.add_argument("--arena", default="paper", help="built-in arena name or arena TOML file")
@@ -584,7 +597,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--motion", choices=("still", "spin"), default="still")
     sp.add_argument("--out", required=True, metavar="FILE.mcap")
 
-    # calibration commands
+
+def _calibration_commands(add) -> None:
+    """Calibration for a room."""
     sp = add("calibrate", cmd_calibrate, "refit the perceptron thresholds for a room from record logs "
              "(ambient light, lamp off; optionally lamp on at a labelled bearing)")
     sp.add_argument("recordings", nargs="+", metavar="RECORDING.mcap", help="logs of 'khepera-s2r record'")
@@ -593,7 +608,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "e.g. calibration/ROOM.json (replaced only by a successful run)")
     sp.add_argument("--json", action="store_true", help="print the refit as JSON")
 
-    # review commands
+
+def _review_commands(add) -> None:
+    """Looking back at logs."""
     sp = add("review", cmd_review, "summarise MCAP logs; plots, a top-down video, repair of a torn log")
     sp.add_argument("logs", nargs="+", metavar="LOG.mcap")
     sp.add_argument("--json", action="store_true", help="the summary as one JSON object")
@@ -601,7 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--video", metavar="FILE.mp4", help="render a top-down video")
     sp.add_argument("--repair", metavar="OUT.mcap", help="write an indexed copy of what was recovered")
 
-    # overhead camera commands
+
+def _camera_commands(add) -> None:
+    """The overhead camera: markers, a synthetic film, tracking."""
     sp = add("markers", cmd_markers, "print the ArUco markers of hardware/tracking.toml at true size")
     sp.add_argument("--out", required=True, metavar="SHEET.png|pdf")
     sp.add_argument("--tracking", help="marker set-up (default hardware/tracking.toml)")
@@ -638,6 +657,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.add_argument("--json", action="store_true")
 
+
+def _bench_commands(add) -> None:
+    """Speed."""
     sp = add("bench", cmd_bench, "measure simulator and evolution speed (robot move steps per second)")
     sp.add_argument("--steps", type=int, default=1000, help="move steps per robot")
     sp.add_argument("--robots", type=_counts, default=[100], metavar="N[,N...]",
@@ -649,7 +671,6 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--workers", type=int, default=2, help="workers for the pool row and --evolve")
     sp.add_argument("--tracking", action="store_true",
                     help="also time the overhead-camera tracker on a 640x480 video (frames/s)")
-    return ap
 
 
 class Terminated(KeyboardInterrupt):
