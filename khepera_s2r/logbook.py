@@ -52,8 +52,8 @@ try:  # the reader treats a chunk that fails to decompress as torn
 except ImportError:  # pragma: no cover
     ZstdError = McapError
 
-KINDS = ("simulate", "evolve", "deploy", "record", "track")
-ACTIONS = ("TL", "TR", "MF", "RM", "ST")
+LOG_KINDS = ("simulate", "evolve", "deploy", "record", "track")
+STEP_ACTIONS = ("TL", "TR", "MF", "RM", "ST")
 # What a recording's frames may be labelled: the room's light with the lamps off, or a lit lamp in
 # one sector (in the order of the target detectors ITL ITR ITF ITB; calibration relies on it).
 FRAME_LABELS = ("ambient", "target-left", "target-right", "target-front", "target-back")
@@ -126,7 +126,7 @@ SCHEMAS: dict[str, dict] = {
     "khepera_s2r.Step": _obj(
         "khepera_s2r.Step", t_ns=_INT, step=_INT, proximity=_EIGHT_INTS, light=_EIGHT_INTS,
         detector_output=_EIGHT_NUMS, detector_decision=_arr(_BOOL, 8),
-        action={"type": "string", "enum": list(ACTIONS)},
+        action={"type": "string", "enum": list(STEP_ACTIONS)},
         command=_obj(left=_INT, right=_INT), odometry=_POSE2D, true_pose=_POSE2D, link=_LINK,
         collision=_BOOL, hit=_INT, distance_to_lamp_m=_null(_NUM)),
     "khepera_s2r.Generation": _obj(
@@ -307,8 +307,8 @@ class LogWriter:
 
     def __init__(self, path: str | Path, kind: str, metadata: dict[str, Any] | None = None, *,
                  overwrite: bool = False, flush_interval_s: float = 0.5):
-        if kind not in KINDS:
-            raise ValueError(f"log kind {kind!r} is not one of {', '.join(KINDS)}")
+        if kind not in LOG_KINDS:
+            raise ValueError(f"log kind {kind!r} is not one of {', '.join(LOG_KINDS)}")
         meta = {"kind": kind} | _versions()
         for key, value in (metadata or {}).items():
             if key == "kind":
@@ -366,8 +366,8 @@ class LogWriter:
         _missing(step, _STEP_FIELDS, "step")
         if step.get("t_ns", t_ns) != t_ns:
             raise ValueError(f"step t_ns {step['t_ns']} differs from the t_ns passed ({t_ns})")
-        if step["action"] not in ACTIONS:
-            raise ValueError(f"action {step['action']!r} is not one of {', '.join(ACTIONS)}")
+        if step["action"] not in STEP_ACTIONS:
+            raise ValueError(f"action {step['action']!r} is not one of {', '.join(STEP_ACTIONS)}")
         self._add(STEP, t_ns, {"t_ns": int(t_ns), **step})
         pose = step["true_pose"] or step["odometry"]
         if pose:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, SetupError
-from .logbook import ACTIONS, LEVELS, Log, read_log, repair
+from .logbook import STEP_ACTIONS, LEVELS, Log, read_log, repair
 from .robot import profile
 
 WARNING = LEVELS["WARNING"]
@@ -250,7 +250,6 @@ def plot_logs(logs: list[Log], names: list[str], plots_dir: str | Path) -> list[
     """Write the PNGs; returns their paths."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     out_dir = Path(plots_dir)
     try:
@@ -258,37 +257,55 @@ def plot_logs(logs: list[Log], names: list[str], plots_dir: str | Path) -> list[
     except OSError as e:
         raise InputError(out_dir, e.strerror or str(e)) from None
     out: list[str] = []
-    sensor_names = profile().sensor_names
     with_steps = [(log, name) for log, name in zip(logs, names) if log.steps]
     for log, name in with_steps:
-        t = _times(log)
-        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-        for ax, key, title in ((axes[0], "proximity", "proximity (0..1023, higher = closer)"),
-                               (axes[1], "light", "light (lower = brighter)")):
-            v = np.array([s[key] for s in log.steps])
-            for i in range(v.shape[1]):
-                ax.plot(t, v[:, i], lw=0.8, label=sensor_names[i])
-            ax.set_title(f"{name}: {title}")
-        axes[0].legend(ncol=8, fontsize=7, loc="upper right")
-        axes[1].set_xlabel("time (s)")
-        _savefig(fig, out_dir / f"{name}_sensors.png", out)
+        _plot_sensors_and_commands(log, name, out_dir, out)
+    _plot_distance(with_steps, out_dir, out)
+    if with_steps:
+        _plot_paths(with_steps, out_dir, out)
+    for log, name in zip(logs, names):
+        if log.generations:
+            _plot_evolution(log, name, out_dir, out)
+    return out
 
-        fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-        axes[0].step(t, [s["command"]["left"] for s in log.steps], where="post", label="left")
-        axes[0].step(t, [s["command"]["right"] for s in log.steps], where="post", label="right")
-        axes[0].set_ylabel("wheel command")
-        axes[0].legend(fontsize=8)
-        axes[0].set_title(f"{name}: wheel commands and actions")
-        axes[1].scatter(t, [ACTIONS.index(s["action"]) for s in log.steps], s=4)
-        axes[1].set_yticks(range(len(ACTIONS)), ACTIONS)
-        axes[1].set_xlabel("time (s)")
-        _savefig(fig, out_dir / f"{name}_commands.png", out)
+
+def _plot_sensors_and_commands(log: Log, name: str, out_dir: Path, out: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    sensor_names = profile().sensor_names
+    t = _times(log)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for ax, key, title in ((axes[0], "proximity", "proximity (0..1023, higher = closer)"),
+                           (axes[1], "light", "light (lower = brighter)")):
+        v = np.array([s[key] for s in log.steps])
+        for i in range(v.shape[1]):
+            ax.plot(t, v[:, i], lw=0.8, label=sensor_names[i])
+        ax.set_title(f"{name}: {title}")
+    axes[0].legend(ncol=8, fontsize=7, loc="upper right")
+    axes[1].set_xlabel("time (s)")
+    _savefig(fig, out_dir / f"{name}_sensors.png", out)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    axes[0].step(t, [s["command"]["left"] for s in log.steps], where="post", label="left")
+    axes[0].step(t, [s["command"]["right"] for s in log.steps], where="post", label="right")
+    axes[0].set_ylabel("wheel command")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{name}: wheel commands and actions")
+    axes[1].scatter(t, [STEP_ACTIONS.index(s["action"]) for s in log.steps], s=4)
+    axes[1].set_yticks(range(len(STEP_ACTIONS)), STEP_ACTIONS)
+    axes[1].set_xlabel("time (s)")
+    _savefig(fig, out_dir / f"{name}_commands.png", out)
+
+
+def _plot_distance(with_steps, out_dir: Path, out: list[str]) -> None:
+    """Figure 8: distance to the target over time, with the mean of several trials."""
+    import matplotlib.pyplot as plt
 
     dist = [(name, _times(log), np.array([np.nan if s["distance_to_lamp_m"] is None
                                           else s["distance_to_lamp_m"] for s in log.steps]))
             for log, name in with_steps]
     dist = [d for d in dist if np.isfinite(d[2]).any()]
-    if dist:  # Figure 8: distance to the target over time, with the mean of several trials
+    if dist:
         fig, ax = plt.subplots(figsize=(8, 4.5))
         for name, t, d in dist:
             ax.plot(t, d, lw=1, alpha=0.7 if len(dist) > 1 else 1, label=name)
@@ -305,51 +322,55 @@ def plot_logs(logs: list[Log], names: list[str], plots_dir: str | Path) -> list[
         ax.legend(fontsize=8)
         _savefig(fig, out_dir / "distance.png", out)
 
-    if with_steps:  # Figure 7: the path over the arena, one panel per log
-        n = len(with_steps)
-        fig, axes = plt.subplots(1, n, figsize=(5 * n, 5), squeeze=False)
-        for ax, (log, name) in zip(axes[0], with_steps):
-            draw_arena(ax, log.scene)
-            xyh, source = poses(log)
-            ax.plot(xyh[:, 0], xyh[:, 1], lw=1, color="tab:blue", label=f"path ({source})")
-            ok = np.flatnonzero(np.isfinite(xyh[:, 0]))
-            if len(ok):
-                ax.plot(*xyh[ok[0], :2], "o", color="green", label="start")
-                ax.plot(*xyh[ok[-1], :2], "s", color="red", label="end")
-            hits = [i for i, s in enumerate(log.steps) if s["hit"] >= 0]
-            if hits:
-                ax.plot(xyh[hits, 0], xyh[hits, 1], "*", ms=12, color="orange", label="hit")
-            ax.set_aspect("equal")
-            ax.set_title(name)
-            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4)
-        _savefig(fig, out_dir / "trajectory.png", out)
-        if n > 1:  # the paths over each other (a real run filmed and its simulation, say)
-            fig, ax = plt.subplots(figsize=(6, 6))
-            draw_arena(ax, with_steps[0][0].scene)
-            for log, name in with_steps:
-                xyh, source = poses(log)
-                ax.plot(xyh[:, 0], xyh[:, 1], lw=1.2, label=f"{name} ({source})")
-            ax.set(aspect="equal", title="paths", xlabel="x (m)", ylabel="y (m)")
-            ax.legend(fontsize=8)
-            _savefig(fig, out_dir / "paths.png", out)
 
-    for log, name in zip(logs, names):
-        if not log.generations:
-            continue
-        g = log.generations
-        gen = [x["generation"] for x in g]
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-        for key in ("best_fitness", "mean_fitness", "median_fitness"):
-            axes[0].plot(gen, [x[key] for x in g], label=key.replace("_", " "))
-        axes[0].set_ylabel("fitness")
-        axes[0].set_title(f"{name}: evolution")
-        axes[0].legend(fontsize=8)
-        for key in ("best_hits", "mean_hits", "mean_collisions"):
-            axes[1].plot(gen, [x[key] for x in g], label=key.replace("_", " "))
-        axes[1].set_xlabel("generation")
-        axes[1].legend(fontsize=8)
-        _savefig(fig, out_dir / f"{name}_evolution.png", out)
-    return out
+def _plot_paths(with_steps, out_dir: Path, out: list[str]) -> None:
+    """Figure 7: the path over the arena, one panel per log; with several, also over each other."""
+    import matplotlib.pyplot as plt
+
+    n = len(with_steps)
+    fig, axes = plt.subplots(1, n, figsize=(5 * n, 5), squeeze=False)
+    for ax, (log, name) in zip(axes[0], with_steps):
+        draw_arena(ax, log.scene)
+        xyh, source = poses(log)
+        ax.plot(xyh[:, 0], xyh[:, 1], lw=1, color="tab:blue", label=f"path ({source})")
+        ok = np.flatnonzero(np.isfinite(xyh[:, 0]))
+        if len(ok):
+            ax.plot(*xyh[ok[0], :2], "o", color="green", label="start")
+            ax.plot(*xyh[ok[-1], :2], "s", color="red", label="end")
+        hits = [i for i, s in enumerate(log.steps) if s["hit"] >= 0]
+        if hits:
+            ax.plot(xyh[hits, 0], xyh[hits, 1], "*", ms=12, color="orange", label="hit")
+        ax.set_aspect("equal")
+        ax.set_title(name)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4)
+    _savefig(fig, out_dir / "trajectory.png", out)
+    if n > 1:  # the paths over each other (a real run filmed and its simulation, say)
+        fig, ax = plt.subplots(figsize=(6, 6))
+        draw_arena(ax, with_steps[0][0].scene)
+        for log, name in with_steps:
+            xyh, source = poses(log)
+            ax.plot(xyh[:, 0], xyh[:, 1], lw=1.2, label=f"{name} ({source})")
+        ax.set(aspect="equal", title="paths", xlabel="x (m)", ylabel="y (m)")
+        ax.legend(fontsize=8)
+        _savefig(fig, out_dir / "paths.png", out)
+
+
+def _plot_evolution(log: Log, name: str, out_dir: Path, out: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    g = log.generations
+    gen = [x["generation"] for x in g]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for key in ("best_fitness", "mean_fitness", "median_fitness"):
+        axes[0].plot(gen, [x[key] for x in g], label=key.replace("_", " "))
+    axes[0].set_ylabel("fitness")
+    axes[0].set_title(f"{name}: evolution")
+    axes[0].legend(fontsize=8)
+    for key in ("best_hits", "mean_hits", "mean_collisions"):
+        axes[1].plot(gen, [x[key] for x in g], label=key.replace("_", " "))
+    axes[1].set_xlabel("generation")
+    axes[1].legend(fontsize=8)
+    _savefig(fig, out_dir / f"{name}_evolution.png", out)
 
 
 # ---------------------------------------------------------------- video

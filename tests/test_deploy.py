@@ -25,7 +25,7 @@ from khepera_s2r.hardware import tracker as tracker_module
 from khepera_s2r.deploy import deploy
 from khepera_s2r.errors import LinkError
 from khepera_s2r.sim.fake_link import DISCONNECTED, FakeSettings, LineFaults, PtyFakeRobot
-from khepera_s2r.logbook import ACTIONS, STEP, TF, LogWriter, read_log
+from khepera_s2r.logbook import STEP_ACTIONS, STEP, TF, LogWriter, read_log
 from khepera_s2r.paths import ROOT
 from khepera_s2r.review import summarize
 from khepera_s2r.robot import profile
@@ -117,7 +117,7 @@ def assert_full_step_records(log) -> None:
     for s in log.steps:
         assert len(s["proximity"]) == len(s["light"]) == 8
         assert len(s["detector_output"]) == len(s["detector_decision"]) == 8
-        assert s["action"] in ACTIONS
+        assert s["action"] in STEP_ACTIONS
         assert set(s["command"]) == {"left", "right"}
         assert set(s["true_pose"]) == set(s["odometry"]) == {"x_m", "y_m", "heading_deg"}
         assert s["link"]["round_trips"] > 0 and s["distance_to_lamp_m"] is not None

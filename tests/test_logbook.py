@@ -16,7 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from khepera_s2r.errors import InputError
-from khepera_s2r.logbook import (ACTIONS, ARENA, EVENTS, SCHEMAS, STEP, TF, LogWriter, read_log,
+from khepera_s2r.logbook import (STEP_ACTIONS, ARENA, EVENTS, SCHEMAS, STEP, TF, LogWriter, read_log,
                                  repair, required_fields)
 
 ARENA_DESC = {
@@ -74,7 +74,7 @@ def synthetic_steps(n: int, period_s: float = 0.1, true_pose: bool = True,
         steps.append({
             "step": i, "proximity": (prox * rng.uniform(0.9, 1.1, 8)).clip(0, 1023).astype(int),
             "light": rng.integers(50, 500, 8), "detector_output": rng.random(8),
-            "detector_decision": rng.random(8) > 0.5, "action": ACTIONS[i % len(ACTIONS)],
+            "detector_decision": rng.random(8) > 0.5, "action": STEP_ACTIONS[i % len(STEP_ACTIONS)],
             "command": {"left": int(rng.integers(-10, 11)), "right": 10},
             "odometry": {"x_m": x + 0.002, "y_m": y - 0.001, "heading_deg": h % 360},
             "true_pose": pose if true_pose else None,
@@ -470,3 +470,8 @@ def test_a_scene_with_a_malformed_arena_is_refused(tmp_path):
         w._add(ARENA, 0, scene)
     with pytest.raises(InputError, match=r"/arena message 1, arena lamps\[0\]\.y_m: missing"):
         read_log(path)
+
+
+def test_step_actions_are_the_programs_terminals():
+    from khepera_s2r.control.program import TERMINALS
+    assert STEP_ACTIONS == TERMINALS   # the log's schema (below control/) names them again
