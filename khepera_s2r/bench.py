@@ -30,7 +30,7 @@ from .robot import profile
 from .sim.urdf import urdf_path
 from .seeding import child, rng
 from .sim.arena import OBSTACLE_GROUP, build_bodies, load_arena
-from .sim.bullet import p
+from .sim.bullet import pb
 from .sim.world import ROBOT_GROUP, SimRobot
 
 N_SINGLE = 3   # programs lived one robot at a time (the first ones of the population)
@@ -79,28 +79,28 @@ def plain_loop(programs, det, arena, pose, steps: int) -> int:
     rng_m, z_wheel = pr.prox_range_m, pr.wheel_radius_m
     done = 0
     for i, prog in enumerate(programs):
-        c = p.connect(p.DIRECT)
+        c = pb.connect(pb.DIRECT)
         try:
             build_bodies(arena, c)
-            p.setGravity(0, 0, -9.81, physicsClientId=c)
-            p.setTimeStep(0.01, physicsClientId=c)
-            plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c),
+            pb.setGravity(0, 0, -9.81, physicsClientId=c)
+            pb.setTimeStep(0.01, physicsClientId=c)
+            plane = pb.createMultiBody(0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c),
                                       physicsClientId=c)
-            p.setCollisionFilterGroupMask(plane, -1, 4, ROBOT_GROUP, physicsClientId=c)
-            robot = p.loadURDF(str(urdf_path()), [pose[0], pose[1], z_wheel + 0.01],
-                               p.getQuaternionFromEuler([0, 0, math.radians(pose[2])]), physicsClientId=c)
-            joints = {p.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
-                      for j in range(p.getNumJoints(robot, physicsClientId=c))}
+            pb.setCollisionFilterGroupMask(plane, -1, 4, ROBOT_GROUP, physicsClientId=c)
+            robot = pb.loadURDF(str(urdf_path()), [pose[0], pose[1], z_wheel + 0.01],
+                               pb.getQuaternionFromEuler([0, 0, math.radians(pose[2])]), physicsClientId=c)
+            joints = {pb.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
+                      for j in range(pb.getNumJoints(robot, physicsClientId=c))}
             for link in [-1] + list(joints.values()):   # rays see the arena, not the robot
-                p.setCollisionFilterGroupMask(robot, link, ROBOT_GROUP, OBSTACLE_GROUP | 4, physicsClientId=c)
+                pb.setCollisionFilterGroupMask(robot, link, ROBOT_GROUP, OBSTACLE_GROUP | 4, physicsClientId=c)
             wheels = [joints["wheel_left"], joints["wheel_right"]]
             irs = [joints[f"ir{k}"] for k in range(8)]
             cursor, draws = Cursor(prog), np.random.default_rng(i)
             for _ in range(steps):
                 prox, light = np.zeros(8, int), np.zeros(8, int)
-                for k, st in enumerate(p.getLinkStates(robot, irs, physicsClientId=c)):
-                    (x, y, z), yaw = st[4], p.getEulerFromQuaternion(st[5])[2]
-                    hit = p.rayTest([x, y, z], [x + rng_m * math.cos(yaw), y + rng_m * math.sin(yaw), z],
+                for k, st in enumerate(pb.getLinkStates(robot, irs, physicsClientId=c)):
+                    (x, y, z), yaw = st[4], pb.getEulerFromQuaternion(st[5])[2]
+                    hit = pb.rayTest([x, y, z], [x + rng_m * math.cos(yaw), y + rng_m * math.sin(yaw), z],
                                     collisionFilterMask=OBSTACLE_GROUP, physicsClientId=c)[0]
                     prox[k] = round(float(np.interp(hit[2] * rng_m, pr.prox_curve_m, pr.prox_curve_value)))
                     e = 0.0
@@ -112,13 +112,13 @@ def plain_loop(programs, det, arena, pose, steps: int) -> int:
                     light[k] = round(pr.light_dark - (pr.light_dark - pr.light_bright) * e / (1 + e))
                 left, right = wheel_speeds(cursor.next_action(det.decide(prox, light)[1][0]), *draws.random(2))
                 speed = [v * pr.speed_unit_m_s / pr.wheel_radius_m for v in (left, right)]
-                p.setJointMotorControlArray(robot, wheels, p.VELOCITY_CONTROL, targetVelocities=speed,
+                pb.setJointMotorControlArray(robot, wheels, pb.VELOCITY_CONTROL, targetVelocities=speed,
                                             forces=[0.05, 0.05], physicsClientId=c)
                 for _ in range(10):
-                    p.stepSimulation(physicsClientId=c)
+                    pb.stepSimulation(physicsClientId=c)
             done += steps
         finally:
-            p.disconnect(c)
+            pb.disconnect(c)
     return done
 
 

@@ -16,7 +16,7 @@ from khepera_s2r.control.odometry import Odometry
 from khepera_s2r.robot import load_profile, profile
 from khepera_s2r.sim.urdf import urdf_path, urdf_text
 from khepera_s2r.sim.arena import Arena
-from khepera_s2r.sim.bullet import p
+from khepera_s2r.sim.bullet import pb as p
 from khepera_s2r.sim.world import SimRobot
 
 

@@ -15,7 +15,7 @@ from khepera_s2r.errors import InputError
 from khepera_s2r.paths import ROOT
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, Light, load_arena
-from khepera_s2r.sim.bullet import p
+from khepera_s2r.sim.bullet import pb as p
 from khepera_s2r.sim.world import SimRobot, World
 from khepera_s2r.tasks import HIT_RADIUS_M, REARM_RADIUS_M, LampTask
 

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import Fields, load_toml
 from ..paths import ARENAS
-from .bullet import p
+from .bullet import pb
 
 WALL_HEIGHT_M = 0.05
 
@@ -213,26 +213,26 @@ def build_bodies(arena: Arena, client: int, collides_with: int = OBSTACLE_GROUP)
     geo = Geometry.of(arena)
     bodies = []
     for b in geo.boxes:
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[b.width_m / 2, b.depth_m / 2,
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[b.width_m / 2, b.depth_m / 2,
                                                                  WALL_HEIGHT_M / 2],
                                        physicsClientId=client)
-        orn = p.getQuaternionFromEuler([0, 0, math.radians(b.angle_deg)])
-        bodies.append(p.createMultiBody(0, shape, basePosition=[b.x_m, b.y_m, WALL_HEIGHT_M / 2],
+        orn = pb.getQuaternionFromEuler([0, 0, math.radians(b.angle_deg)])
+        bodies.append(pb.createMultiBody(0, shape, basePosition=[b.x_m, b.y_m, WALL_HEIGHT_M / 2],
                                         baseOrientation=orn, physicsClientId=client))
     for x, y, r in geo.circ:
-        shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=float(r), height=WALL_HEIGHT_M,
+        shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=float(r), height=WALL_HEIGHT_M,
                                        physicsClientId=client)
-        bodies.append(p.createMultiBody(0, shape, basePosition=[x, y, WALL_HEIGHT_M / 2],
+        bodies.append(pb.createMultiBody(0, shape, basePosition=[x, y, WALL_HEIGHT_M / 2],
                                         physicsClientId=client))
     for b in bodies:
-        p.setCollisionFilterGroupMask(b, -1, OBSTACLE_GROUP, collides_with, physicsClientId=client)
+        pb.setCollisionFilterGroupMask(b, -1, OBSTACLE_GROUP, collides_with, physicsClientId=client)
     return bodies
 
 
 # ---- arena files ---------------------------------------------------------------------------
 
 def builtin_arenas() -> list[str]:
-    return sorted(p.stem for p in ARENAS.glob("*.toml"))
+    return sorted(path.stem for path in ARENAS.glob("*.toml"))
 
 
 def load_arena(name_or_path: str | Path) -> Arena:

@@ -18,4 +18,4 @@ def _quiet_import():
     return pybullet
 
 
-p = _quiet_import()
+pb = _quiet_import()   # the module, as the simulator's modules call it

@@ -11,7 +11,7 @@ ray that would have missed.
 from __future__ import annotations
 
 import numpy as np
-from .bullet import p
+from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry
@@ -31,7 +31,7 @@ def cast_rays(client: int, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
     for i in range(0, len(frm), MAX_RAYS):
         # numpy arrays go in directly: converting to lists first costs more than the casts
         chunk = slice(i, i + MAX_RAYS)
-        res = p.rayTestBatch(np.ascontiguousarray(frm[chunk]), np.ascontiguousarray(to[chunk]),
+        res = pb.rayTestBatch(np.ascontiguousarray(frm[chunk]), np.ascontiguousarray(to[chunk]),
                              collisionFilterMask=OBSTACLE_GROUP, physicsClientId=client)
         if len(res) != len(out[chunk]):
             raise RuntimeError(f"pybullet answered {len(res)} of {len(out[chunk])} rays")

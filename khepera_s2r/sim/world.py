@@ -23,7 +23,7 @@ from ..robot import Frame, Profile, Robot, Truth, profile as default_profile
 from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
-from .bullet import p
+from .bullet import pb
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -51,7 +51,7 @@ class World:
         self.arena, self.n, self.mode, self.noise = arena, n, mode, noise
         self.physics_hz = physics_hz
         self.pr = pr = profile or default_profile()
-        self.client = p.connect(p.DIRECT)
+        self.client = pb.connect(pb.DIRECT)
         self.solid_ids = set(build_bodies(arena, self.client, OBSTACLE_GROUP | ROBOT_GROUP))
         self.sensors = Sensors(arena, self.client, pr, noise)
         self.geo = self.sensors.geo
@@ -66,31 +66,31 @@ class World:
     # -- set-up ---------------------------------------------------------------------------------
     def _setup_dynamic(self) -> None:
         c = self.client
-        p.setGravity(0, 0, -9.81, physicsClientId=c)
-        p.setTimeStep(1.0 / self.physics_hz, physicsClientId=c)
-        plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c),
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setTimeStep(1.0 / self.physics_hz, physicsClientId=c)
+        plane = pb.createMultiBody(0, pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c),
                                   physicsClientId=c)
-        p.setCollisionFilterGroupMask(plane, -1, 4, ROBOT_GROUP, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(plane, -1, 4, ROBOT_GROUP, physicsClientId=c)
         self.bodies = []
         for _ in range(self.n):
-            b = p.loadURDF(str(urdf_path()), [0, 0, self.pr.wheel_radius_m], physicsClientId=c)
-            names = {p.getJointInfo(b, j, physicsClientId=c)[12].decode(): j
-                     for j in range(p.getNumJoints(b, physicsClientId=c))}
+            b = pb.loadURDF(str(urdf_path()), [0, 0, self.pr.wheel_radius_m], physicsClientId=c)
+            names = {pb.getJointInfo(b, j, physicsClientId=c)[12].decode(): j
+                     for j in range(pb.getNumJoints(b, physicsClientId=c))}
             self.wheels = (names["wheel_left"], names["wheel_right"])
             self.ir_links = [names[f"ir{i}"] for i in range(8)]
             for link in [-1] + list(names.values()):
-                p.setCollisionFilterGroupMask(b, link, ROBOT_GROUP, OBSTACLE_GROUP | 4, physicsClientId=c)
+                pb.setCollisionFilterGroupMask(b, link, ROBOT_GROUP, OBSTACLE_GROUP | 4, physicsClientId=c)
             for name, j in names.items():
                 friction = 1.0 if name.startswith("wheel") else 0.0
-                p.changeDynamics(b, j, lateralFriction=friction, physicsClientId=c)
-            p.changeDynamics(b, -1, lateralFriction=0.0, physicsClientId=c)
+                pb.changeDynamics(b, j, lateralFriction=friction, physicsClientId=c)
+            pb.changeDynamics(b, -1, lateralFriction=0.0, physicsClientId=c)
             for j in self.wheels:   # free the wheels from the default motor
-                p.setJointMotorControl2(b, j, p.VELOCITY_CONTROL, force=0, physicsClientId=c)
+                pb.setJointMotorControl2(b, j, pb.VELOCITY_CONTROL, force=0, physicsClientId=c)
             self.bodies.append(b)
 
     def close(self) -> None:
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
         self.client = None
 
     def __del__(self):
@@ -120,12 +120,12 @@ class World:
         if self.mode == "dynamic":
             self._resolve()
             for k, b in enumerate(self.bodies):
-                orn = p.getQuaternionFromEuler([0, 0, self.th[k]])
-                com_z = p.getDynamicsInfo(b, -1, physicsClientId=self.client)[3][2]
-                p.resetBasePositionAndOrientation(b, [self.x[k], self.y[k], self.pr.wheel_radius_m + com_z],
+                orn = pb.getQuaternionFromEuler([0, 0, self.th[k]])
+                com_z = pb.getDynamicsInfo(b, -1, physicsClientId=self.client)[3][2]
+                pb.resetBasePositionAndOrientation(b, [self.x[k], self.y[k], self.pr.wheel_radius_m + com_z],
                                                   orn, physicsClientId=self.client)
                 for j in self.wheels:
-                    p.resetJointState(b, j, 0.0, 0.0, physicsClientId=self.client)
+                    pb.resetJointState(b, j, 0.0, 0.0, physicsClientId=self.client)
             self._sync_dynamic()
             self.contact = self._clearance < CONTACT_EPS_M
         else:
@@ -282,16 +282,16 @@ class World:
         half_b = pr.wheel_base_m / 2
         wl, wr = (v - w * half_b) / pr.wheel_radius_m, (v + w * half_b) / pr.wheel_radius_m
         for k, b in enumerate(self.bodies):
-            p.setJointMotorControlArray(b, list(self.wheels), p.VELOCITY_CONTROL,
+            pb.setJointMotorControlArray(b, list(self.wheels), pb.VELOCITY_CONTROL,
                                         targetVelocities=[wl[k], wr[k]], forces=[0.05, 0.05],
                                         physicsClientId=c)
         touching = np.zeros(self.n, bool)
         for _ in range(max(1, int(round(dt * self.physics_hz)))):
-            p.stepSimulation(physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
             for k, b in enumerate(self.bodies):
                 if not touching[k]:
                     touching[k] = any(cp[2] in self.solid_ids and cp[8] < 1e-4
-                                      for cp in p.getContactPoints(bodyA=b, physicsClientId=c))
+                                      for cp in pb.getContactPoints(bodyA=b, physicsClientId=c))
         self._sync_dynamic()
         self.contact = touching | (self._clearance < 1e-4)
 
@@ -299,10 +299,10 @@ class World:
         c = self.client
         pos = np.empty((self.n, 3))
         for k, b in enumerate(self.bodies):
-            xyz, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
-            pos[k] = xyz[0], xyz[1], p.getEulerFromQuaternion(orn)[2]
+            xyz, orn = pb.getBasePositionAndOrientation(b, physicsClientId=c)
+            pos[k] = xyz[0], xyz[1], pb.getEulerFromQuaternion(orn)[2]
             for side, j in enumerate(self.wheels):
-                self.wheel_travel_m[k, side] = p.getJointState(b, j, physicsClientId=c)[0] * self.pr.wheel_radius_m
+                self.wheel_travel_m[k, side] = pb.getJointState(b, j, physicsClientId=c)[0] * self.pr.wheel_radius_m
         self.x, self.y, self.th = pos[:, 0], pos[:, 1], pos[:, 2]
         d, _, _ = self.geo.signed_distance(self.x, self.y)
         self._clearance = np.maximum(d.min(axis=1) - self.pr.radius_m, 0.0)
@@ -311,9 +311,9 @@ class World:
         c = self.client
         sx, sy, sth = (np.empty((self.n, 8)) for _ in range(3))
         for k, b in enumerate(self.bodies):
-            for i, st in enumerate(p.getLinkStates(b, self.ir_links, physicsClientId=c)):
+            for i, st in enumerate(pb.getLinkStates(b, self.ir_links, physicsClientId=c)):
                 sx[k, i], sy[k, i] = st[4][0], st[4][1]
-                sth[k, i] = p.getEulerFromQuaternion(st[5])[2]
+                sth[k, i] = pb.getEulerFromQuaternion(st[5])[2]
         return sx, sy, sth
 
 
