@@ -21,9 +21,9 @@ FAR_START_M = OPEN_START_M
 
 
 def _first_hit_s(first_hit: np.ndarray, far: np.ndarray, period_s: float) -> float | None:
-    """Median seconds to the first hit over the far starts (a life without a hit counts as
-    never); None when there is no far start."""
-    if not far.any():
+    """Median seconds to the first lamp hit over the far starts (a life without a hit counts as
+    never); None when there is no far start, or the task hits no lamps."""
+    if not far.any() or first_hit is None:
         return None
     t = np.where(first_hit[far] >= 0, first_hit[far] * period_s, np.inf)
     return float(np.median(t))
@@ -49,7 +49,8 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
                 rows.append({"name": name + suffix, "program": str(p), "silenced": kind,
                              "mean_hits": float(r["hits"][i].mean()),
                              "mean_collisions": float(r["collisions"][i].mean()),
-                             "median_first_hit_s": _first_hit_s(r["first_hit"][i], far, period_s),
+                             "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
+                                                                 else r["first_hit"][i], far, period_s),
                              "hits": r["hits"][i].tolist(), "collisions": r["collisions"][i].tolist()})
                 if far.any():
                     curves[name + suffix] = r["distance"][i, far].mean(axis=0)
@@ -58,7 +59,8 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
                 random_row = {"name": f"{n_random} random programs", "program": None, "silenced": None,
                               "mean_hits": float(r["hits"][k:].mean()),
                               "mean_collisions": float(r["collisions"][k:].mean()),
-                              "median_first_hit_s": _first_hit_s(r["first_hit"][k:].ravel(),
+                              "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
+                                                                 else r["first_hit"][k:].ravel(),
                                                                  np.tile(far, n_random), period_s),
                               "best_random_mean_hits": float(r["hits"][k:].mean(axis=1).max())}
                 if far.any():

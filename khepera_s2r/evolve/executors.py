@@ -35,7 +35,11 @@ def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
         r = f.result()
         out.hits[i::k], out.collisions[i::k], out.fitness[i::k] = r.hits, r.collisions, r.fitness
         if track:
-            out.first_hit[i::k], out.distance[i::k] = r.first_hit, r.distance
+            out.distance[i::k] = r.distance
+            if r.first_hit is None:   # a task without lamp hits
+                out.first_hit = None
+            else:
+                out.first_hit[i::k] = r.first_hit
     return out
 
 

@@ -92,7 +92,8 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
             first = np.where((first < 0) & (task.score > 0), t + 1, first)
             if len(lamps.lamps):
                 dist[:, t + 1] = lamps.distances(world.x, world.y).min(axis=1)
+    lamp_hits = track and isinstance(task, LampTask)   # a first hit is the lamp task's
     return Results(task.score.copy(), world.collisions.copy(),
                    task.fitness(world.collisions, life.steps),
                    {i: paths[k] for k, i in enumerate(rec)},
-                   first if track else None, dist if track else None)
+                   first if lamp_hits else None, dist if track else None)

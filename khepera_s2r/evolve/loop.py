@@ -438,7 +438,11 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
             part = slice(j * n, (j + 1) * n)
             out["hits"][:, k], out["collisions"][:, k] = res.hits[part], res.collisions[part]
             if track:
-                out["first_hit"][:, k], out["distance"][:, k] = res.first_hit[part], res.distance[part]
+                out["distance"][:, k] = res.distance[part]
+                if res.first_hit is None:   # a task without lamp hits
+                    out["first_hit"] = None
+                else:
+                    out["first_hit"][:, k] = res.first_hit[part]
                 pose = lives[k][1]
                 out["start_distance"][k] = min(np.hypot(lp.x_m - pose[0], lp.y_m - pose[1])
                                                for lp in room.lamps if lp.on)
