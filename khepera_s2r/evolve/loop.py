@@ -192,7 +192,7 @@ class Generation:
     mean_fitness: float
     median_fitness: float
     mean_hits: float
-    best_hits: int
+    best_hits: float              # an int, but a mean over the lives with --trials K
     mean_collisions: float
     seconds: float
     best_index: int
