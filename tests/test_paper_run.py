@@ -25,15 +25,15 @@ LIGHT_SEEKER = (Path(__file__).resolve().parent.parent / "khepera_s2r" / "contro
                 / "light_seeker.sexp")
 
 # README, "Does it find the lamps?" (assess, seed 0): mean hits over the 20 held-out trials
-EXPECTED_CHAMPION_HELD_OUT_HITS = 8.85
+EXPECTED_CHAMPION_HELD_OUT_HITS = 10.05
 EXPECTED_LIGHT_SEEKER_HITS = 0.90
-EXPECTED_RANDOM_HITS = 0.24      # 100 random programs x 20 trials
+EXPECTED_RANDOM_HITS = 0.33      # 100 random programs x 20 trials
 RANDOM_TOLERANCE = 0.10          # 2000 lives, most without a hit: a mean that moves little
 
 
 def tolerance(per_trial) -> float:
-    """Three standard errors of a 20-trial mean, from the trials' own spread (the current
-    champion: 8.85 hits, standard deviation 0.81 per trial, so 0.55), and never under 0.25 hits."""
+    """Three standard errors of a 20-trial mean, from the trials' own spread, and never under
+    0.25 hits."""
     h = np.asarray(per_trial, float)
     return max(3 * h.std(ddof=1) / np.sqrt(len(h)), 0.25)
 
