@@ -3,9 +3,12 @@ and fitness, both through the batched evaluator and the single robot, and ``evol
 end to end."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+import khepera_s2r
 
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program, ramped_half_and_half
@@ -90,16 +93,16 @@ def test_evolve_task_avoid_end_to_end(cli, tmp_path):
 
 # The README's avoid figures (Workflow 1, "Another task"), from the documented commands; the
 # champion is deterministic for a seed, so the tolerance only covers the last digit printed.
-AVOID_README = {"champion": (None, None), "avoider": (None, None), "random": (None, None)}
+AVOID_README = {"champion": (79.40, 0.20), "avoider": (80.55, 1.95), "random": (8.76, 10.75)}
 
 
 @pytest.mark.slow
 def test_the_evolved_avoider_beats_the_hand_written_one_and_random_programs(cli, tmp_path):
     out = tmp_path / "avoid"
-    r = cli("evolve", "--task", "avoid", "--generations", 30, "--seed", 0, "--quiet",
-            "--out", out, timeout=3600)
+    r = cli("evolve", "--task", "avoid", "--seed", 0, "--quiet", "--out", out, timeout=4 * 3600)
     assert r.returncode == 0, r.stderr
-    a = cli("assess", out / "champion.json", "khepera_s2r/control/programs/avoider.sexp",
+    avoider = Path(khepera_s2r.__file__).parent / "control" / "programs" / "avoider.sexp"
+    a = cli("assess", out / "champion.json", avoider,
             "--task", "avoid", "--json", timeout=3600)
     assert a.returncode == 0, a.stderr
     rows = json.loads(a.stdout)["rows"]
