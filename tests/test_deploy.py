@@ -479,15 +479,17 @@ def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, champion, baud, period
     assert link["line_use"] == pytest.approx(line_use, abs=0.1)
 
 
-def test_the_champion_at_the_period_9600_baud_allows(champion, detectors, arena):
-    """The README's check of the plan at 9600 baud: the same program and seed in ``simulate``
-    at 0.15 s for the same 200 s of life (1333 steps) as 2000 steps at 0.1 s."""
+def test_the_champion_at_the_period_9600_baud_allows(champion, arena):
+    """The README's check of the plan at 9600 baud: the same program (the wall follower, with the
+    perceptrons it was evolved with) and seed in ``simulate`` at 0.15 s for the same 200 s of
+    life (1333 steps) as 2000 steps at 0.1 s."""
     from khepera_s2r.evolve.loop import start_pose
     from khepera_s2r.seeding import START, child
 
+    own = load_detectors(Path(__file__).parent / "data" / "champion-perceptrons.json")
     root = np.random.SeedSequence(0)
     pose = start_pose(arena, child(root, START))
-    lives = {period: simulate(Program.load(champion), detectors, arena, pose, root,
+    lives = {period: simulate(Program.load(champion), own, arena, pose, root,
                               round(200 / period), period)
              for period in (0.1, 0.15)}
     assert [(r["hits"], r["collisions"]) for r in lives.values()] == [(8, 17), (8, 17)]

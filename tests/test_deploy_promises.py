@@ -113,7 +113,7 @@ def corruptions(text: str):
             yield text[:i] + text[i + 1] + ch + text[i + 2:]
 
 
-@pytest.mark.parametrize("pose", [(0.3, 0.4, 45.0), (0.85, 0.12, -170.5), (0.5, 0.5, 0.0)])
+@pytest.mark.parametrize("pose", [(0.3, 0.4, 45.0), (0.87, 0.22, -170.5), (0.5, 0.5, 0.0)])
 def test_the_tracker_check_sum_rejects_every_one_digit_corruption(pose):
     fake = make_fake(FakeSettings(pose=pose, seed=2))
     try:
