@@ -200,7 +200,10 @@ def train(arena, samples: int, seed: int, epochs: int = 100,
                                                 "right": "-135<=b<-45", "back": "|b|>135"},
                                 "obstacle_range_m": OBSTACLE_RANGE_M,
                                 "target_range_m": TARGET_RANGE_M}},
-        "provenance": {"created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
+        # the delta rule's 100 sequential epochs amplify a numpy's last-bit differences in its dot
+        # products: the same file comes back bit for bit from the same numpy
+        "provenance": {"created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                       "numpy": np.__version__},
     }
     det = Detectors(w, thresholds, meta)
     meta["reference"] = ambient_reference(det, arena, ambient_seed)
