@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import subprocess
+import time
 import sys
 from pathlib import Path
 
@@ -108,10 +109,10 @@ def test_a_readme_block_runs_as_written(tmp_path, block):
     assert not left, f"README.md:{line}: left processes running: {left}"
 
 
-def _kill_session(sid: int) -> list[str]:
-    """Kill whatever is left of session ``sid`` (the block's shell and its children); return
-    the command lines that were still running."""
-    left = []
+def _session(sid: int) -> dict[int, str]:
+    """The live processes of session ``sid`` (zombies have ended: only nobody reaped them, as a
+    container's init may not), with their command lines."""
+    out = {}
     for pid in os.listdir("/proc"):
         if not pid.isdigit():
             continue
@@ -119,10 +120,23 @@ def _kill_session(sid: int) -> list[str]:
             if os.getsid(int(pid)) != sid:
                 continue
             if Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] == "Z":
-                continue   # a zombie: it has ended, only nobody reaped it (a container's init)
-            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
-            os.kill(int(pid), 9)
+                continue
+            out[int(pid)] = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
         except (ProcessLookupError, PermissionError, FileNotFoundError):
             continue
-        left.append(cmd)
-    return left
+    return out
+
+
+def _kill_session(sid: int, grace_s: float = 3.0) -> list[str]:
+    """Kill whatever is left of session ``sid`` (the block's shell and its children) after a
+    grace period in which helpers that end with their parent (multiprocessing's resource
+    tracker, say) may go by themselves; return the command lines that were still running."""
+    deadline = time.monotonic() + grace_s
+    while (left := _session(sid)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    for pid in left:
+        try:
+            os.kill(pid, 9)
+        except ProcessLookupError:
+            pass
+    return list(left.values())
