@@ -13,6 +13,7 @@ import numpy as np
 from ..errors import InputError
 from ..logbook import LogWriter, read_log
 from ..robot import profile
+from ..sim.arena import arena_from_description
 from ..tasks import LampTask
 from .track import Track
 
@@ -160,24 +161,6 @@ def compare(tr: Track, log, offset_s: float | None = None) -> dict:
 
 # ---------------------------------------------------------------- the new log
 
-def _box_distance(x: float, y: float, b: dict) -> float:
-    a = math.radians(b.get("angle_deg", 0.0))
-    dx, dy = x - b["x_m"], y - b["y_m"]
-    qx, qy = dx * math.cos(a) + dy * math.sin(a), -dx * math.sin(a) + dy * math.cos(a)
-    ax, ay = abs(qx) - b["width_m"] / 2, abs(qy) - b["depth_m"] / 2
-    return math.hypot(max(ax, 0), max(ay, 0)) + min(max(ax, ay), 0)
-
-
-def clearance(arena: dict, x: float, y: float) -> float:
-    """Distance from the robot's rim to the nearest solid (negative: overlapping)."""
-    d = [_box_distance(x, y, b) for b in arena.get("walls", []) + arena.get("boxes", [])]
-    d += [math.hypot(x - c["x_m"], y - c["y_m"]) - c["radius_m"]
-          for c in arena.get("cylinders", [])]
-    d += [math.hypot(x - lp["x_m"], y - lp["y_m"]) - lp["radius_m"]
-          for lp in arena.get("lamps", []) if lp.get("radius_m", 0) > 0]
-    return (min(d) if d else math.inf) - profile().radius_m
-
-
 def _bracket(tr: Track, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For fractional frame numbers: the tracked frames just before and after, and whether
     they are close enough to interpolate between (never across a longer gap)."""
@@ -222,6 +205,7 @@ def merge(deploy_path: str | Path, tr: Track, out: str | Path, offset_s: float |
     t = np.array([s["t_ns"] for s in log.steps]) / 1e9
     poses = poses_at_steps(tr, t + fit["offset_s"])
     arena = log.scene or {}
+    solids = arena_from_description(arena, f"{deploy_path}: arena").geometry() if arena else None
     lit = [(i, lp) for i, lp in enumerate(arena.get("lamps", [])) if lp.get("on", True)]
     task = LampTask([[lp["x_m"], lp["y_m"]] for _, lp in lit], [i for i, _ in lit])  # the sim's rule
     started = touching = False
@@ -248,7 +232,9 @@ def merge(deploy_path: str | Path, tr: Track, out: str | Path, offset_s: float |
                 d = task.distances(x, y)[0]
                 dist = float(d.min()) if d.size else None
                 x, y = float(x[0]), float(y[0])
-                now = clearance(arena, x, y) < CONTACT_M
+                gap = (solids.signed_distance(np.array([x]), np.array([y]))[0].min()
+                       - profile().radius_m) if solids else math.inf
+                now = gap < CONTACT_M
                 collided, touching = now and not touching, now
             rec = {k: v for k, v in s.items() if k != "t_ns"} | {
                 "true_pose": pose, "hit": hit, "collision": collided, "distance_to_lamp_m": dist}

@@ -16,7 +16,6 @@ import numpy as np
 from ..errors import InputError
 from ..files import Fields, load_toml
 from ..paths import ARENAS
-from .bullet import pb
 
 WALL_HEIGHT_M = 0.05
 
@@ -210,6 +209,7 @@ OBSTACLE_GROUP = 1   # collision filter group of arena solids; rays see only thi
 
 def build_bodies(arena: Arena, client: int, collides_with: int = OBSTACLE_GROUP) -> list[int]:
     """Create the arena's solids as static PyBullet bodies in collision filter group 1."""
+    from .bullet import pb   # only here: the arena's data and geometry need no simulator
     geo = Geometry.of(arena)
     bodies = []
     for b in geo.boxes:
