@@ -78,6 +78,12 @@ def test_the_batched_evaluator_scores_a_task_as_the_single_robot_does(task):
     assert make_task(task, PAPER).name == task
 
 
+def test_lamp_layouts_are_for_the_lamp_task(cli, tmp_path):
+    r = cli("evolve", "--task", "avoid", "--vary", "lamps", "--out", tmp_path / "x")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--vary" in r.stderr
+    assert not (tmp_path / "x").exists()
+
+
 def test_evolve_task_avoid_end_to_end(cli, tmp_path):
     out = tmp_path / "avoid"
     r = cli("evolve", "--task", "avoid", "--population", 8, "--generations", 2, "--steps", 150,

@@ -72,6 +72,8 @@ class Settings:
             raise InputError("settings", "must be in (0, 1]", "keep")
         if self.task not in TASKS:
             raise InputError("settings", f"{self.task!r} is not one of {', '.join(TASKS)}", "task")
+        if self.vary != "none" and self.task != "lamps":   # layouts of lamps: the lamp task's
+            raise InputError("--vary", f"{self.vary} varies the lamp task's arena, not {self.task}'s")
 
 
 def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1,
