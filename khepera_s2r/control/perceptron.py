@@ -39,9 +39,10 @@ class Detectors:
     def outputs(self, x: np.ndarray) -> np.ndarray:
         """o = w . x for inputs (N, 16) -> (N, 8). Summed in a fixed order so that a batch of
         robots and a single robot get the same bits."""
-        o = np.zeros((x.shape[0], 8))
-        for k in range(x.shape[1]):
-            o += x[:, k:k + 1] * self.weights[:, k]
+        terms = x[:, :, None] * self.weights.T                       # (N, 16, 8)
+        o = terms[:, 0] + 0.0   # as 0 + w0 x0 + w1 x1 + ..., signed zeros included
+        for k in range(1, x.shape[1]):
+            o += terms[:, k]
         return o
 
     def decide(self, proximity: np.ndarray, light: np.ndarray):

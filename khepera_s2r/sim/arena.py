@@ -207,19 +207,22 @@ class Geometry:
 OBSTACLE_GROUP = 1   # collision filter group of arena solids; rays see only this group
 
 
-def build_bodies(arena: Arena, client: int, collides_with: int = OBSTACLE_GROUP) -> list[int]:
-    """Create the arena's solids as static PyBullet bodies in collision filter group 1."""
+def build_bodies(arena: Arena, client: int, collides_with: int = OBSTACLE_GROUP,
+                 rows=None) -> list[int]:
+    """Create the arena's solids (or those of ``Geometry`` rows ``rows``) as static PyBullet
+    bodies in collision filter group 1."""
     from .bullet import pb   # only here: the arena's data and geometry need no simulator
     geo = Geometry.of(arena)
+    keep = set(range(len(geo.boxes) + len(geo.circ)) if rows is None else rows)
     bodies = []
-    for b in geo.boxes:
+    for b in (b for k, b in enumerate(geo.boxes) if k in keep):
         shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[b.width_m / 2, b.depth_m / 2,
                                                                  WALL_HEIGHT_M / 2],
                                        physicsClientId=client)
         orn = pb.getQuaternionFromEuler([0, 0, math.radians(b.angle_deg)])
         bodies.append(pb.createMultiBody(0, shape, basePosition=[b.x_m, b.y_m, WALL_HEIGHT_M / 2],
                                         baseOrientation=orn, physicsClientId=client))
-    for x, y, r in geo.circ:
+    for x, y, r in (c for k, c in enumerate(geo.circ, len(geo.boxes)) if k in keep):
         shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=float(r), height=WALL_HEIGHT_M,
                                        physicsClientId=client)
         bodies.append(pb.createMultiBody(0, shape, basePosition=[x, y, WALL_HEIGHT_M / 2],

@@ -14,7 +14,7 @@ import numpy as np
 from .bullet import pb
 
 from ..robot import Profile
-from .arena import OBSTACLE_GROUP, Arena, Geometry
+from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -57,6 +57,16 @@ class Sensors:
             if self.geo.lamp_circle[i] >= 0:
                 self.lamp_skip[j, len(self.interior.boxes) + self.geo.lamp_circle[i]] = True
         self._shadow_grid(arena)
+        # Occlusion rays go to their own worlds, one per lamp, holding only the solids that can
+        # hide it: in the main world each ray would be tested against the post it ends beside
+        # (a cylinder, the costliest test) and the walls it passes near, which never hide a lamp.
+        self.shadow_clients = []
+        if self.shadow is not None:
+            for j in range(len(lit)):
+                rows = [n_walls + k for k in np.flatnonzero(~self.lamp_skip[j])]
+                c = pb.connect(pb.DIRECT)
+                build_bodies(arena, c, rows=rows)
+                self.shadow_clients.append(c)
         self.ambient = arena.ambient
         pts = [li for li in arena.lights if li.kind == "point"]
         self.point_xyz = np.array([[li.x_m, li.y_m, li.z_m - profile.prox_height_m] for li in pts]).reshape(-1, 3)
@@ -72,10 +82,17 @@ class Sensors:
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
         self.circ_x, self.circ_y = self.geo.circ[:, 0], self.geo.circ[:, 1]
         self.circ_reach2 = (self.geo.circ[:, 2] + CULL_MARGIN_ROUND_M) ** 2
-        self.n_boxes = nb
+        self.n_boxes, self.n_walls = nb, n_walls
+        self.inner = (arena.width_m, arena.height_m)
         self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
         self.rays_cast = 0   # running count, for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
+
+    def close(self) -> None:
+        for c in self.shadow_clients:
+            if pb.isConnected(c):
+                pb.disconnect(c)
+        self.shadow_clients = []
 
     # -- proximity -----------------------------------------------------------------------------
     def proximity(self, sx: np.ndarray, sy: np.ndarray, sth: np.ndarray, cx: np.ndarray,
@@ -113,45 +130,47 @@ class Sensors:
     def _may_hit(self, fx, fy, ux, uy, cx, cy, d, nx, ny) -> np.ndarray:
         """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
         robots centred at (cx, cy) with signed distances d and normals n (K, M) to the solids:
-        a conservative 2-D test, cheap next to a cast. Only the solids within a ray's reach of a
-        robot's centre are tested, usually one wall."""
-        nb = self.n_boxes
-        hit = np.zeros(ux.shape, bool)
-        if nb:
-            k = np.arange(len(cx))
-            j = np.argmin(d[:, :nb], axis=1)                          # the nearest box, then
-            hit |= self._box_test(fx, fy, ux, uy, cx, cy, d[k, j], nx[k, j], ny[k, j], j)
-            other = np.flatnonzero((d[:, :nb] < self.reach_m + CULL_MARGIN_ROUND_M).sum(axis=1) > 1)
-            for jj in range(nb) if other.size else ():                # corners: every box near
-                o = other
-                hit[o] |= self._box_test(fx[o], fy[o], ux[o], uy[o], cx[o], cy[o], d[o, jj],
-                                         nx[o, jj], ny[o, jj], np.full(len(o), jj))
-        rows = np.flatnonzero((d[:, nb:] < self.reach_m + CULL_MARGIN_ROUND_M).any(axis=1))
-        if rows.size:   # circles exactly: the ray's closest approach to the centre
-            ux4, uy4 = ux[rows, :, :, None], uy[rows, :, :, None]
+        a conservative 2-D test, cheap next to a cast.
+
+        - The surrounding walls lie beyond the edges of the inner area: a ray with both ends
+          inside it (by the margin) misses them.
+        - Another box lies beyond the tangent line at its point closest to the robot's centre,
+          so a ray reaches it only if it crosses that line; tested for the robots within a ray's
+          reach of one.
+        - Circles exactly: the ray's closest approach to the centre."""
+        rng_m, m = self.p.prox_range_m, CULL_MARGIN_M
+        x0, y0 = fx[..., None], fy[..., None]
+        ex, ey = x0 + rng_m * ux, y0 + rng_m * uy                                   # ray ends
+        hit = ((np.minimum(x0, ex) <= m) | (np.maximum(x0, ex) >= self.inner[0] - m)
+               | (np.minimum(y0, ey) <= m) | (np.maximum(y0, ey) >= self.inner[1] - m))
+        nw, nb = self.n_walls, self.n_boxes
+        reach = self.reach_m + CULL_MARGIN_ROUND_M
+        rows = np.flatnonzero((d[:, nw:nb] < reach).any(axis=1)) if nb > nw else ()
+        if len(rows):   # every interior box at once: one beyond a ray's reach fails by itself
+            bx, by = nx[rows, None, nw:nb], ny[rows, None, nw:nb]                    # (R, 1, B)
+            ahead = (fx[rows] - cx[rows, None])[..., None] * bx + (fy[rows] - cy[rows, None])[..., None] * by
+            along = ux[rows, ..., None] * bx[:, :, None] + uy[rows, ..., None] * by[:, :, None]
+            depth = np.maximum(along * -rng_m, 0.0) + self.box_margin[nw:nb]
+            hit[rows] |= (depth >= (d[rows, None, nw:nb] + ahead)[:, :, None]).any(axis=-1)
+        rows = np.flatnonzero((d[:, nb:] < reach).any(axis=1))
+        if rows.size:
             wx = (self.circ_x - fx[rows, :, None])[:, :, None]            # (R, 8, 1, C)
             wy = (self.circ_y - fy[rows, :, None])[:, :, None]
-            t = np.minimum(np.maximum(ux4 * wx + uy4 * wy, 0.0), self.p.prox_range_m)
-            ex, ey = wx - t * ux4, wy - t * uy4
-            hit[rows] |= (ex * ex + ey * ey <= self.circ_reach2).any(axis=-1)
+            along = ux[rows, :, :, None] * wx + uy[rows, :, :, None] * wy  # (R, 8, rays, C)
+            t = np.minimum(np.maximum(along, 0.0), rng_m)                 # the closest point's
+            near2 = (wx * wx + wy * wy) - t * (2 * along - t)             # squared distance
+            hit[rows] |= (near2 <= self.circ_reach2).any(axis=-1)
         return hit
 
-    def _box_test(self, fx, fy, ux, uy, cx, cy, d, nx, ny, j) -> np.ndarray:
-        """Rays (K, 8, rays) that can reach box j (K,): a box lies beyond the tangent line at its
-        point closest to the robot's centre (distance d, outward normal n), so a ray reaches
-        it only if it crosses that line."""
-        ahead = (fx - cx[:, None]) * nx[:, None] + (fy - cy[:, None]) * ny[:, None]      # (K, 8)
-        depth = np.maximum(-(ux * nx[:, None, None] + uy * ny[:, None, None]) * self.p.prox_range_m, 0.0)
-        return depth + self.box_margin[j][:, None, None] >= (d[:, None] + ahead)[..., None]
-
-    def _cast(self, fx, fy, tx, ty) -> np.ndarray:
-        """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty)."""
+    def _cast(self, fx, fy, tx, ty, client: int | None = None) -> np.ndarray:
+        """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty), in
+        the main world or in ``client``."""
         k = len(fx)
         frm, to = np.empty((k, 3)), np.empty((k, 3))
         frm[:, 0], frm[:, 1], frm[:, 2] = fx, fy, self.p.prox_height_m
         to[:, 0], to[:, 1], to[:, 2] = tx, ty, self.p.prox_height_m
         self.rays_cast += k
-        return cast_rays(self.client, frm, to)
+        return cast_rays(self.client if client is None else client, frm, to)
 
     # -- light ---------------------------------------------------------------------------------
     def irradiance(self, sx, sy, sth, cx, cy) -> np.ndarray:
@@ -204,38 +223,32 @@ class Sensors:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
     def _occlude(self, lit, sx, sy, cx, cy) -> None:
-        """Zero the contributions (N, 8, L) of lamps hidden behind an interior solid, casting a
-        ray only where the robot-lamp line passes near one."""
+        """Zero the contributions (N, 8, L) of lamps hidden behind an interior solid: a ray from
+        each sensor that sees a lamp to the lamp post's surface, cast only if the robot stands
+        where that lamp can be hidden at all and the ray passes near a solid that can hide it."""
         if self.shadow is None:
             return
-        n = len(cx)
-        maybe = np.ones((n, len(self.lamp_xy)), bool)
+        maybe = lit > 0
         if self.cull:
-            rows = np.arange(n)
             ix, iy = np.floor(cx / self.shadow_cell), np.floor(cy / self.shadow_cell)
             gx, gy = self.shadow_shape
             if ((ix >= 0) & (iy >= 0) & (ix < gx) & (iy < gy)).all():
-                rows = np.flatnonzero(self.shadow[ix.astype(np.intp), iy.astype(np.intp)].any(axis=1))
-                if rows.size == 0:
-                    return
-            maybe[:] = False
-            maybe[rows] = self.interior.segment_may_hit(cx[rows, None], cy[rows, None], self.lamp_xy[:, 0],
-                                                        self.lamp_xy[:, 1], self._occlusion_margin(),
-                                                        self.lamp_skip)
-        ri, li = np.nonzero(maybe)
-        if ri.size == 0:
-            return
-        # one ray per sensor that sees the lamp at all, ending at the lamp post's surface
-        sel = lit[ri, :, li] > 0                                  # (K, 8)
-        k, si = np.nonzero(sel)
-        if k.size == 0:
-            return
-        r, l = ri[k], li[k]
+                maybe &= self.shadow[ix.astype(np.intp), iy.astype(np.intp)][:, None, :]
+        r, si, l = np.nonzero(maybe)
         fx, fy = sx[r, si], sy[r, si]
         tx, ty = self.lamp_xy[l, 0], self.lamp_xy[l, 1]
         dist = np.hypot(tx - fx, ty - fy)
-        stop = np.clip(dist - self.lamp_r[l] - 1e-3, 1e-4, None) / np.maximum(dist, 1e-9)
-        blocked = self._cast(fx, fy, fx + (tx - fx) * stop, fy + (ty - fy) * stop) < 1.0
+        stop = np.maximum(dist - self.lamp_r[l] - 1e-3, 1e-4) / np.maximum(dist, 1e-9)
+        ex, ey = fx + (tx - fx) * stop, fy + (ty - fy) * stop
+        if self.cull:
+            keep = np.flatnonzero(self.interior.segment_may_hit(fx, fy, ex, ey, CULL_MARGIN_ROUND_M,
+                                                                self.lamp_skip[l]))
+            r, si, l, fx, fy, ex, ey = (a[keep] for a in (r, si, l, fx, fy, ex, ey))
+        blocked = np.zeros(len(l), bool)
+        for j, client in enumerate(self.shadow_clients):
+            ray = np.flatnonzero(l == j)
+            if ray.size:
+                blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], client) < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
 
     def light(self, e: np.ndarray) -> np.ndarray:

@@ -89,6 +89,8 @@ class World:
             self.bodies.append(b)
 
     def close(self) -> None:
+        if hasattr(self, "sensors"):
+            self.sensors.close()
         if self.client is not None and pb.isConnected(self.client):
             pb.disconnect(self.client)
         self.client = None
