@@ -112,6 +112,7 @@ class Geometry:
         self.box_h = np.array([[b.width_m / 2, b.depth_m / 2] for b in boxes]).reshape(-1, 2)
         a = np.radians([b.angle_deg for b in boxes])
         self.box_cos, self.box_sin = np.cos(a), np.sin(a)
+        self.aligned = bool((a == 0).all())   # every box axis-aligned: no rotations needed
         self.circ = np.array(circles, dtype=float).reshape(-1, 3)
         self.lamp_circle = lamp_circle   # lamp i's post is circle row lamp_circle[i], or -1
         self.boxes = boxes
@@ -136,8 +137,9 @@ class Geometry:
         d, nx, ny = np.empty(shape), np.empty(shape), np.empty(shape)
         if nb:   # boxes, in each box's own frame
             c, s = self.box_cos, self.box_sin
-            dx, dy = px - self.box_c[:, 0], py - self.box_c[:, 1]
-            qx, qy = dx * c + dy * s, dy * c - dx * s
+            qx, qy = px - self.box_c[:, 0], py - self.box_c[:, 1]
+            if not self.aligned:   # (rotating by 0 degrees would change no value)
+                qx, qy = qx * c + qy * s, qy * c - qx * s
             ax, ay = np.abs(qx) - self.box_h[:, 0], np.abs(qy) - self.box_h[:, 1]
             ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
             out = np.hypot(ox, oy, out=d[..., :nb])
@@ -150,8 +152,11 @@ class Geometry:
                 ly = np.where(inside, np.where(ax >= ay, 0.0, sy), oy * sy / den)
             else:
                 lx, ly = ox * sx / out, oy * sy / out
-            np.subtract(lx * c, ly * s, out=nx[..., :nb])
-            np.add(lx * s, ly * c, out=ny[..., :nb])
+            if self.aligned:
+                nx[..., :nb], ny[..., :nb] = lx, ly
+            else:
+                np.subtract(lx * c, ly * s, out=nx[..., :nb])
+                np.add(lx * s, ly * c, out=ny[..., :nb])
         if len(self.circ):
             cx, cy = px - self.circ[:, 0], py - self.circ[:, 1]
             r = np.hypot(cx, cy)

@@ -256,19 +256,18 @@ class World:
         x, y = self.x[check], self.y[check]
         d, nx, ny = self.geo.signed_distance(x, y)
         self.contact[check] = d.min(axis=1) - r < CONTACT_EPS_M
+        rows = np.flatnonzero((d < r).any(axis=1))   # the robots that penetrate a solid
         for _ in range(iterations):
-            pen = np.maximum(r - d, 0.0)
-            rows = np.flatnonzero(pen.any(axis=1))
             if rows.size == 0:
                 break
-            px = x[rows] + (pen[rows] * nx[rows]).sum(axis=1)
-            py = y[rows] + (pen[rows] * ny[rows]).sum(axis=1)
-            moved = (px != x[rows]) | (py != y[rows])
-            if not moved.any():   # pushes below rounding: every further one would be the same
-                break
+            pen = np.maximum(r - d[rows], 0.0)
+            px = x[rows] + (pen * nx[rows]).sum(axis=1)
+            py = y[rows] + (pen * ny[rows]).sum(axis=1)
+            # a push below rounding leaves a robot where it was: every further one would too
+            rows, px, py = (a[(px != x[rows]) | (py != y[rows])] for a in (rows, px, py))
             x[rows], y[rows] = px, py
-            rows = rows[moved]
-            d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
+            d[rows], nx[rows], ny[rows] = self.geo.signed_distance(px, py)
+            rows = rows[(d[rows] < r).any(axis=1)]
         self.x[check], self.y[check] = x, y
         self._sd_at[check, 0], self._sd_at[check, 1] = x, y
         self._sd[0, check], self._sd[1, check], self._sd[2, check] = d, nx, ny
