@@ -176,15 +176,14 @@ class Geometry:
         worth casting. ``skip`` (shape S + (M,), bool) excludes solids per segment."""
         ax, ay, bx, by = (v[..., None] for v in (ax, ay, bx, by))
         shape = np.broadcast(ax, bx).shape[:-1]
-        box_hit = np.zeros(shape + (len(self.boxes),), bool)
-        circ_hit = np.zeros(shape + (len(self.circ),), bool)
+        hits = []
         if len(self.boxes):   # slab test in each box's frame
             def local(x, y):
                 dx, dy = x - self.box_c[:, 0], y - self.box_c[:, 1]
                 return dx * self.box_cos + dy * self.box_sin, -dx * self.box_sin + dy * self.box_cos
             p0x, p0y = local(ax, ay)
             p1x, p1y = local(bx, by)
-            t0, t1 = np.zeros(box_hit.shape), np.ones(box_hit.shape)
+            t0, t1 = np.zeros(shape + (len(self.boxes),)), np.ones(shape + (len(self.boxes),))
             for p0, p1, h in ((p0x, p1x, self.box_h[:, 0]), (p0y, p1y, self.box_h[:, 1])):
                 d = p1 - p0
                 h = h + margin
@@ -196,14 +195,17 @@ class Geometry:
                 lo = np.where(par, np.where(inside_slab, -np.inf, np.inf), lo)
                 hi = np.where(par, np.where(inside_slab, np.inf, -np.inf), hi)
                 t0, t1 = np.maximum(t0, lo), np.minimum(t1, hi)
-            box_hit = t0 <= t1
+            hits.append(t0 <= t1)
         if len(self.circ):    # distance from each centre to the segment
             ex, ey = bx - ax, by - ay
             wx, wy = self.circ[:, 0] - ax, self.circ[:, 1] - ay
             ee = ex * ex + ey * ey
-            t = np.clip((wx * ex + wy * ey) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-            circ_hit = np.hypot(wx - t * ex, wy - t * ey) <= self.circ[:, 2] + margin
-        hit = np.concatenate([box_hit, circ_hit], axis=-1)
+            t = np.minimum(np.maximum((wx * ex + wy * ey) / np.where(ee > 0, ee, 1.0), 0.0), 1.0)
+            cx, cy = wx - t * ex, wy - t * ey
+            hits.append(cx * cx + cy * cy <= (self.circ[:, 2] + margin) ** 2)
+        if not hits:
+            return np.zeros(shape, bool)
+        hit = hits[0] if len(hits) == 1 else np.concatenate(hits, axis=-1)
         if skip is not None:
             hit &= ~skip
         return hit.any(axis=-1)

@@ -265,6 +265,8 @@ class World:
             py = y[rows] + (pen * ny[rows]).sum(axis=1)
             # a push below rounding leaves a robot where it was: every further one would too
             rows, px, py = (a[(px != x[rows]) | (py != y[rows])] for a in (rows, px, py))
+            if rows.size == 0:
+                break
             x[rows], y[rows] = px, py
             d[rows], nx[rows], ny[rows] = self.geo.signed_distance(px, py)
             rows = rows[(d[rows] < r).any(axis=1)]
