@@ -26,8 +26,7 @@ SILENCE = {"target": "IT", "obstacle": "IO"}   # --silence KIND: detectors by na
 def inputs(proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
     """The 16 perceptron inputs (N, 16) from integer frames (N, 8) and (N, 8)."""
     pr = profile()
-    return np.concatenate([np.asarray(proximity, float) / pr.prox_max,
-                           np.asarray(light, float) / pr.light_max], axis=-1)
+    return np.concatenate([proximity, light], axis=-1) / np.repeat([float(pr.prox_max), float(pr.light_max)], 8)
 
 
 @dataclass(frozen=True)

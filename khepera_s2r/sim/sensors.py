@@ -85,6 +85,8 @@ class Sensors:
         self.n_boxes, self.n_walls = nb, n_walls
         self.inner = (arena.width_m, arena.height_m)
         self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
+        self._noise_band = np.repeat([profile.prox_noise, profile.light_noise], 8)
+        self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8)
         self.rays_cast = 0   # running count, for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
@@ -263,13 +265,14 @@ class Sensors:
 
     def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)
-        are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light)."""
+        are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light).
+        Both frames are computed as one (N, 16) array, column by column as if apart."""
         pr = self.p
+        v = np.concatenate([prox, light], axis=-1)
         if self.noise and u is not None:
-            prox = prox * (1.0 + pr.prox_noise * (2.0 * u[:, :8] - 1.0))
-            light = light * (1.0 + pr.light_noise * (2.0 * u[:, 8:] - 1.0))
-        return (np.minimum(np.maximum(np.rint(prox), 0), pr.prox_max).astype(np.int64),
-                np.minimum(np.maximum(np.rint(light), 0), pr.light_max).astype(np.int64))
+            v = v * (1.0 + self._noise_band * (2.0 * u - 1.0))
+        q = np.minimum(np.maximum(np.rint(v), 0), self._frame_max).astype(np.int64)
+        return q[:, :8], q[:, 8:]
 
     def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
         """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
