@@ -2,10 +2,11 @@
 with occlusion rays), vectorised over robots. Every parameter comes from the robot profile.
 
 Speed comes from casting only the rays that can hit: a proximity ray is cast only if it passes
-within a hair of a solid (tested in 2-D against the solids near the robot), and an occlusion ray
-only for a sensor-lamp line that passes near an interior solid (the surrounding walls can never
-stand between two points inside the arena). Culling never changes a reading: a ray not cast is a
-ray that would have missed.
+within a hair of a solid (tested in 2-D: the walls by the ray's ends, other solids near the robot
+exactly), and an occlusion ray only for a sensor-lamp line that passes near an interior solid
+(the surrounding walls can never stand between two points inside the arena), in a world of its
+own that holds only the solids that can hide its lamp. Culling never changes a reading: a ray not
+cast is a ray that would have missed.
 """
 
 from __future__ import annotations
@@ -225,9 +226,13 @@ class Sensors:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
     def _occlude(self, lit, sx, sy, cx, cy) -> None:
-        """Zero the contributions (N, 8, L) of lamps hidden behind an interior solid: a ray from
-        each sensor that sees a lamp to the lamp post's surface, cast only if the robot stands
-        where that lamp can be hidden at all and the ray passes near a solid that can hide it."""
+        """Zero the contributions (N, 8, L) of lamps hidden behind a solid: a ray from each sensor
+        that sees a lamp to the lamp post's surface, cast only if the robot stands where that
+        lamp can be hidden at all and the ray passes near a solid that can hide it.
+
+        A sensor outside the arena (only the perceptron training places robots there) can have
+        a wall between it and a lamp: its rays go to the main world, and are cast where the
+        line from the robot's centre to the lamp passes near an interior solid."""
         if self.shadow is None:
             return
         maybe = lit > 0
@@ -242,13 +247,18 @@ class Sensors:
         dist = np.hypot(tx - fx, ty - fy)
         stop = np.maximum(dist - self.lamp_r[l] - 1e-3, 1e-4) / np.maximum(dist, 1e-9)
         ex, ey = fx + (tx - fx) * stop, fy + (ty - fy) * stop
+        outside = (fx <= 0) | (fy <= 0) | (fx >= self.inner[0]) | (fy >= self.inner[1])
         if self.cull:
-            keep = np.flatnonzero(self.interior.segment_may_hit(fx, fy, ex, ey, CULL_MARGIN_ROUND_M,
-                                                                self.lamp_skip[l]))
-            r, si, l, fx, fy, ex, ey = (a[keep] for a in (r, si, l, fx, fy, ex, ey))
+            keep = self.interior.segment_may_hit(fx, fy, ex, ey, CULL_MARGIN_ROUND_M, self.lamp_skip[l])
+            if outside.any():
+                o = np.flatnonzero(outside)
+                keep[o] = self.interior.segment_may_hit(cx[r[o]], cy[r[o]], tx[o], ty[o],
+                                                        self._occlusion_margin(), self.lamp_skip[l[o]])
+            keep = np.flatnonzero(keep)
+            r, si, l, fx, fy, ex, ey, outside = (a[keep] for a in (r, si, l, fx, fy, ex, ey, outside))
         blocked = np.zeros(len(l), bool)
-        for j, client in enumerate(self.shadow_clients):
-            ray = np.flatnonzero(l == j)
+        for j, client in [(-1, self.client)] + list(enumerate(self.shadow_clients)):
+            ray = np.flatnonzero(outside if j < 0 else (l == j) & ~outside)
             if ray.size:
                 blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], client) < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
