@@ -129,46 +129,16 @@ class Geometry:
 
     def signed_distance(self, px: np.ndarray, py: np.ndarray):
         """Signed distance from points (any shape S) to every solid, and the outward unit normal
-        at the closest boundary point: arrays of shape S + (M,). The hot path of contacts: the
-        rare branches (a point inside a box, at a circle's centre) are taken only when needed."""
-        px, py = px[..., None], py[..., None]
-        nb = len(self.box_c)
-        shape = px.shape[:-1] + (nb + len(self.circ),)
-        d, nx, ny = np.empty(shape), np.empty(shape), np.empty(shape)
-        if nb:   # boxes, in each box's own frame
-            c, s = self.box_cos, self.box_sin
-            qx, qy = px - self.box_c[:, 0], py - self.box_c[:, 1]
-            if not self.aligned:   # (rotating by 0 degrees would change no value)
-                qx, qy = qx * c + qy * s, qy * c - qx * s
-            ax, ay = np.abs(qx) - self.box_h[:, 0], np.abs(qy) - self.box_h[:, 1]
-            ox, oy = np.maximum(ax, 0.0), np.maximum(ay, 0.0)
-            out = np.hypot(ox, oy, out=d[..., :nb])
-            sx, sy = np.where(qx < 0, -1.0, 1.0), np.where(qy < 0, -1.0, 1.0)
-            inside = out == 0.0
-            if inside.any():
-                d[..., :nb] = np.where(inside, np.maximum(ax, ay), out)
-                den = np.where(inside, 1.0, out)
-                lx = np.where(inside, np.where(ax >= ay, sx, 0.0), ox * sx / den)
-                ly = np.where(inside, np.where(ax >= ay, 0.0, sy), oy * sy / den)
-            else:
-                lx, ly = ox * sx / out, oy * sy / out
-            if self.aligned:
-                nx[..., :nb], ny[..., :nb] = lx, ly
-            else:
-                np.subtract(lx * c, ly * s, out=nx[..., :nb])
-                np.add(lx * s, ly * c, out=ny[..., :nb])
-        if len(self.circ):
-            cx, cy = px - self.circ[:, 0], py - self.circ[:, 1]
-            r = np.hypot(cx, cy)
-            np.subtract(r, self.circ[:, 2], out=d[..., nb:])
-            if (r > 0).all():
-                np.divide(cx, r, out=nx[..., nb:])
-                np.divide(cy, r, out=ny[..., nb:])
-            else:
-                safe = np.where(r > 0, r, 1.0)
-                nx[..., nb:] = np.where(r > 0, cx / safe, 1.0)
-                ny[..., nb:] = np.where(r > 0, cy / safe, 0.0)
-        return d, nx, ny
+        at the closest boundary point: arrays of shape S + (M,). The hot path of contacts, in
+        ``kernels`` around numpy's ``hypot``."""
+        from .kernels import distance_finish, distance_legs
+        px, py = np.broadcast_arrays(np.asarray(px, float), np.asarray(py, float))
+        shape = px.shape + (len(self.box_c) + len(self.circ),)
+        px, py = px.ravel(), py.ravel()
+        args = (self.box_c, self.box_h, self.box_cos, self.box_sin, self.aligned, self.circ)
+        a, b = distance_legs(px, py, *args)
+        d, nx, ny = distance_finish(px, py, np.hypot(a, b), *args)
+        return d.reshape(shape), nx.reshape(shape), ny.reshape(shape)
 
     def segment_may_hit(self, ax, ay, bx, by, margin: float, skip: np.ndarray | None = None):
         """Whether segments a->b (shape S) pass within ``margin`` of any solid: a conservative

@@ -16,6 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
+from .kernels import rays_may_hit
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -81,7 +82,6 @@ class Sensors:
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
-        self.circ_x, self.circ_y = self.geo.circ[:, 0], self.geo.circ[:, 1]
         self.circ_reach2 = (self.geo.circ[:, 2] + CULL_MARGIN_ROUND_M) ** 2
         self.n_boxes, self.n_walls = nb, n_walls
         self.inner = (arena.width_m, arena.height_m)
@@ -133,37 +133,11 @@ class Sensors:
     def _may_hit(self, fx, fy, ux, uy, cx, cy, d, nx, ny) -> np.ndarray:
         """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
         robots centred at (cx, cy) with signed distances d and normals n (K, M) to the solids:
-        a conservative 2-D test, cheap next to a cast.
-
-        - The surrounding walls lie beyond the edges of the inner area: a ray with both ends
-          inside it (by the margin) misses them.
-        - Another box lies beyond the tangent line at its point closest to the robot's centre,
-          so a ray reaches it only if it crosses that line; tested for the robots within a ray's
-          reach of one.
-        - Circles exactly: the ray's closest approach to the centre."""
-        rng_m, m = self.p.prox_range_m, CULL_MARGIN_M
-        x0, y0 = fx[..., None], fy[..., None]
-        ex, ey = x0 + rng_m * ux, y0 + rng_m * uy                                   # ray ends
-        hit = ((np.minimum(x0, ex) <= m) | (np.maximum(x0, ex) >= self.inner[0] - m)
-               | (np.minimum(y0, ey) <= m) | (np.maximum(y0, ey) >= self.inner[1] - m))
-        nw, nb = self.n_walls, self.n_boxes
-        reach = self.reach_m + CULL_MARGIN_ROUND_M
-        rows = np.flatnonzero((d[:, nw:nb] < reach).any(axis=1)) if nb > nw else ()
-        if len(rows):   # every interior box at once: one beyond a ray's reach fails by itself
-            bx, by = nx[rows, None, nw:nb], ny[rows, None, nw:nb]                    # (R, 1, B)
-            ahead = (fx[rows] - cx[rows, None])[..., None] * bx + (fy[rows] - cy[rows, None])[..., None] * by
-            along = ux[rows, ..., None] * bx[:, :, None] + uy[rows, ..., None] * by[:, :, None]
-            depth = np.maximum(along * -rng_m, 0.0) + self.box_margin[nw:nb]
-            hit[rows] |= (depth >= (d[rows, None, nw:nb] + ahead)[:, :, None]).any(axis=-1)
-        rows = np.flatnonzero((d[:, nb:] < reach).any(axis=1))
-        if rows.size:
-            wx = (self.circ_x - fx[rows, :, None])[:, :, None]            # (R, 8, 1, C)
-            wy = (self.circ_y - fy[rows, :, None])[:, :, None]
-            along = ux[rows, :, :, None] * wx + uy[rows, :, :, None] * wy  # (R, 8, rays, C)
-            t = np.minimum(np.maximum(along, 0.0), rng_m)                 # the closest point's
-            near2 = (wx * wx + wy * wy) - t * (2 * along - t)             # squared distance
-            hit[rows] |= (near2 <= self.circ_reach2).any(axis=-1)
-        return hit
+        a conservative 2-D test, cheap next to a cast (``kernels.rays_may_hit``)."""
+        return rays_may_hit(fx, fy, ux, uy, cx, cy, d, nx, ny, self.p.prox_range_m, CULL_MARGIN_M,
+                            self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
+                            self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
+                            self.circ_reach2)
 
     def _cast(self, fx, fy, tx, ty, client: int | None = None) -> np.ndarray:
         """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty), in
