@@ -142,43 +142,17 @@ class Geometry:
 
     def segment_may_hit(self, ax, ay, bx, by, margin: float, skip: np.ndarray | None = None):
         """Whether segments a->b (shape S) pass within ``margin`` of any solid: a conservative
-        test (boxes inflated by margin, circles by margin) that decides which occlusion rays are
-        worth casting. ``skip`` (shape S + (M,), bool) excludes solids per segment."""
-        ax, ay, bx, by = (v[..., None] for v in (ax, ay, bx, by))
-        shape = np.broadcast(ax, bx).shape[:-1]
-        hits = []
-        if len(self.boxes):   # slab test in each box's frame
-            def local(x, y):
-                dx, dy = x - self.box_c[:, 0], y - self.box_c[:, 1]
-                return dx * self.box_cos + dy * self.box_sin, -dx * self.box_sin + dy * self.box_cos
-            p0x, p0y = local(ax, ay)
-            p1x, p1y = local(bx, by)
-            t0, t1 = np.zeros(shape + (len(self.boxes),)), np.ones(shape + (len(self.boxes),))
-            for p0, p1, h in ((p0x, p1x, self.box_h[:, 0]), (p0y, p1y, self.box_h[:, 1])):
-                d = p1 - p0
-                h = h + margin
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ta, tb = (-h - p0) / d, (h - p0) / d
-                lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
-                par = d == 0
-                inside_slab = np.abs(p0) <= h
-                lo = np.where(par, np.where(inside_slab, -np.inf, np.inf), lo)
-                hi = np.where(par, np.where(inside_slab, np.inf, -np.inf), hi)
-                t0, t1 = np.maximum(t0, lo), np.minimum(t1, hi)
-            hits.append(t0 <= t1)
-        if len(self.circ):    # distance from each centre to the segment
-            ex, ey = bx - ax, by - ay
-            wx, wy = self.circ[:, 0] - ax, self.circ[:, 1] - ay
-            ee = ex * ex + ey * ey
-            t = np.minimum(np.maximum((wx * ex + wy * ey) / np.where(ee > 0, ee, 1.0), 0.0), 1.0)
-            cx, cy = wx - t * ex, wy - t * ey
-            hits.append(cx * cx + cy * cy <= (self.circ[:, 2] + margin) ** 2)
-        if not hits:
-            return np.zeros(shape, bool)
-        hit = hits[0] if len(hits) == 1 else np.concatenate(hits, axis=-1)
-        if skip is not None:
-            hit &= ~skip
-        return hit.any(axis=-1)
+        test (boxes and circles inflated by margin, ``kernels.segment_near``) that decides which
+        occlusion rays are worth casting. ``skip`` (shape S + (M,), bool) excludes solids per
+        segment."""
+        from .kernels import segments_near
+        ax, ay, bx, by = np.broadcast_arrays(*(np.asarray(v, float) for v in (ax, ay, bx, by)))
+        m = len(self.box_c) + len(self.circ)
+        skip = np.zeros(m, bool) if skip is None else skip
+        flat = np.broadcast_to(skip, ax.shape + (m,)).reshape(-1, m)
+        return segments_near(ax.ravel(), ay.ravel(), bx.ravel(), by.ravel(), margin, self.box_c,
+                             self.box_h, self.box_cos, self.box_sin, self.circ,
+                             np.ascontiguousarray(flat)).reshape(ax.shape)
 
 
 OBSTACLE_GROUP = 1   # collision filter group of arena solids; rays see only this group

@@ -130,3 +130,106 @@ def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circle
             else:            # at the centre: any direction
                 nx[k, nb + q], ny[k, nb + q] = 1.0, 0.0
     return d, nx, ny
+
+
+@njit(cache=True)
+def segment_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles, skip):
+    """Whether the segment a->b passes within ``margin`` of a solid not flagged in ``skip``
+    (M,): a slab test in each box's frame, the closest approach to each circle's centre."""
+    nb = box_c.shape[0]
+    for j in range(nb):
+        if skip[j]:
+            continue
+        t0, t1 = 0.0, 1.0
+        for axis in range(2):
+            c, s = box_cos[j], box_sin[j]
+            p0x, p0y = ax - box_c[j, 0], ay - box_c[j, 1]
+            p1x, p1y = bx - box_c[j, 0], by - box_c[j, 1]
+            if axis == 0:
+                p0, p1 = p0x * c + p0y * s, p1x * c + p1y * s
+            else:
+                p0, p1 = -p0x * s + p0y * c, -p1x * s + p1y * c
+            h = box_h[j, axis] + margin
+            d = p1 - p0
+            if d == 0:
+                if abs(p0) > h:
+                    t0, t1 = 1.0, 0.0
+            else:
+                ta, tb = (-h - p0) / d, (h - p0) / d
+                t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+        if t0 <= t1:
+            return True
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    for q in range(circles.shape[0]):
+        if skip[nb + q]:
+            continue
+        wx, wy = circles[q, 0] - ax, circles[q, 1] - ay
+        t = min(max((wx * ex + wy * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+        cx, cy = wx - t * ex, wy - t * ey
+        r = circles[q, 2] + margin
+        if cx * cx + cy * cy <= r * r:
+            return True
+    return False
+
+
+@njit(cache=True)
+def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles, skip):
+    """``segment_near`` for segments (K,), with ``skip`` (K, M)."""
+    out = np.zeros(ax.shape[0], np.bool_)
+    for k in range(ax.shape[0]):
+        out[k] = segment_near(ax[k], ay[k], bx[k], by[k], margin, box_c, box_h, box_cos, box_sin,
+                              circles, skip[k])
+    return out
+
+
+@njit(cache=True)
+def lamp_rays(lit, sx, sy, cx, cy, lamp_xy, shadow, cell, use_grid):
+    """The (robot, sensor, lamp) triples (K,) of sensors a lamp shines on, with the legs (K,)
+    from the sensor to the lamp; with ``use_grid``, only from robots standing in a cell of
+    ``shadow`` (gx, gy, L) where that lamp can be hidden (all, should one stand off the grid)."""
+    n, s_n, l_n = lit.shape
+    ix, iy = np.floor(cx / cell), np.floor(cy / cell)
+    for k in range(n):
+        if not (ix[k] >= 0 and iy[k] >= 0 and ix[k] < shadow.shape[0] and iy[k] < shadow.shape[1]):
+            use_grid = False
+    size = n * s_n * l_n
+    r, si, li = np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64)
+    m = 0
+    for k in range(n):
+        for s in range(s_n):
+            for j in range(l_n):
+                if lit[k, s, j] > 0 and (not use_grid or shadow[int(ix[k]), int(iy[k]), j]):
+                    r[m], si[m], li[m] = k, s, j
+                    m += 1
+    r, si, li = r[:m], si[:m], li[:m]
+    dx, dy = np.empty(m), np.empty(m)
+    for i in range(m):
+        dx[i], dy[i] = lamp_xy[li[i], 0] - sx[r[i], si[i]], lamp_xy[li[i], 1] - sy[r[i], si[i]]
+    return r, si, li, dx, dy
+
+
+@njit(cache=True)
+def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m, height_m,
+                   cull, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles, skip):
+    """The ends (K,) of the occlusion rays from sensors (fx, fy) along the legs (dx, dy) of
+    length ``dist`` (numpy's hypot) to 1 mm short of the lamp post, and the world each is cast
+    in: the lamp's own (its index), the main one (-1: a sensor outside the arena), or none (-2:
+    with ``cull``, a ray that passes near no solid that can hide its lamp; from outside, the
+    line from the robot's centre to the lamp)."""
+    k_n = r.shape[0]
+    ex, ey, world = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
+    for i in range(k_n):
+        a = dist[i] - lamp_r[li[i]] - 1e-3
+        stop = (a if a >= 1e-4 else 1e-4) / (dist[i] if dist[i] >= 1e-9 else 1e-9)
+        ex[i], ey[i] = fx[i] + dx[i] * stop, fy[i] + dy[i] * stop
+        outside = fx[i] <= 0 or fy[i] <= 0 or fx[i] >= width_m or fy[i] >= height_m
+        keep = True
+        if cull and outside:
+            keep = segment_near(cx[r[i]], cy[r[i]], lamp_xy[li[i], 0], lamp_xy[li[i], 1],
+                                robot_margin, box_c, box_h, box_cos, box_sin, circles, skip[li[i]])
+        elif cull:
+            keep = segment_near(fx[i], fy[i], ex[i], ey[i], ray_margin, box_c, box_h, box_cos,
+                                box_sin, circles, skip[li[i]])
+        world[i] = (-1 if outside else li[i]) if keep else -2
+    return ex, ey, world

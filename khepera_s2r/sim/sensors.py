@@ -16,7 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import rays_may_hit
+from .kernels import lamp_rays, occlusion_rays, rays_may_hit
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -209,30 +209,17 @@ class Sensors:
         line from the robot's centre to the lamp passes near an interior solid."""
         if self.shadow is None:
             return
-        maybe = lit > 0
-        if self.cull:
-            ix, iy = np.floor(cx / self.shadow_cell), np.floor(cy / self.shadow_cell)
-            gx, gy = self.shadow_shape
-            if ((ix >= 0) & (iy >= 0) & (ix < gx) & (iy < gy)).all():
-                maybe &= self.shadow[ix.astype(np.intp), iy.astype(np.intp)][:, None, :]
-        r, si, l = np.nonzero(maybe)
+        r, si, l, dx, dy = lamp_rays(lit, sx, sy, cx, cy, self.lamp_xy, self.shadow,
+                                     self.shadow_cell, self.cull)
         fx, fy = sx[r, si], sy[r, si]
-        tx, ty = self.lamp_xy[l, 0], self.lamp_xy[l, 1]
-        dist = np.hypot(tx - fx, ty - fy)
-        stop = np.maximum(dist - self.lamp_r[l] - 1e-3, 1e-4) / np.maximum(dist, 1e-9)
-        ex, ey = fx + (tx - fx) * stop, fy + (ty - fy) * stop
-        outside = (fx <= 0) | (fy <= 0) | (fx >= self.inner[0]) | (fy >= self.inner[1])
-        if self.cull:
-            keep = self.interior.segment_may_hit(fx, fy, ex, ey, CULL_MARGIN_ROUND_M, self.lamp_skip[l])
-            if outside.any():
-                o = np.flatnonzero(outside)
-                keep[o] = self.interior.segment_may_hit(cx[r[o]], cy[r[o]], tx[o], ty[o],
-                                                        self._occlusion_margin(), self.lamp_skip[l[o]])
-            keep = np.flatnonzero(keep)
-            r, si, l, fx, fy, ex, ey, outside = (a[keep] for a in (r, si, l, fx, fy, ex, ey, outside))
+        g = self.interior
+        ex, ey, world = occlusion_rays(r, l, fx, fy, dx, dy, np.hypot(dx, dy), cx, cy, self.lamp_xy,
+                                       self.lamp_r, self.inner[0], self.inner[1], self.cull,
+                                       CULL_MARGIN_ROUND_M, self._occlusion_margin(), g.box_c,
+                                       g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
         blocked = np.zeros(len(l), bool)
         for j, client in [(-1, self.client)] + list(enumerate(self.shadow_clients)):
-            ray = np.flatnonzero(outside if j < 0 else (l == j) & ~outside)
+            ray = np.flatnonzero(world == j)
             if ray.size:
                 blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], client) < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
