@@ -233,3 +233,52 @@ def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m
                                 box_sin, circles, skip[li[i]])
         world[i] = (-1 if outside else li[i]) if keep else -2
     return ex, ey, world
+
+
+@njit(cache=True)
+def light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
+    """For sensors (N, 8) at (sx, sy) facing sth: the cosine of the angle to each source
+    (N, 8, lamps + points + windows), clipped to [-1, 1] for numpy's ``arccos``, and the
+    squared distances (N, 8, lamps + points)."""
+    n, s_n = sx.shape
+    nl, npt, nw = lamp_xy.shape[0], point_xyz.shape[0], win_heading.shape[0]
+    cosine, d2 = np.empty((n, s_n, nl + npt + nw)), np.empty((n, s_n, nl + npt))
+    for k in range(n):
+        for s in range(s_n):
+            c, si = np.cos(sth[k, s]), np.sin(sth[k, s])
+            for j in range(nl + npt + nw):
+                if j < nl + npt:
+                    if j < nl:
+                        dx, dy = lamp_xy[j, 0] - sx[k, s], lamp_xy[j, 1] - sy[k, s]
+                        d2[k, s, j] = dx * dx + dy * dy
+                    else:
+                        dx, dy = point_xyz[j - nl, 0] - sx[k, s], point_xyz[j - nl, 1] - sy[k, s]
+                        d2[k, s, j] = dx * dx + dy * dy + point_z2[j - nl]
+                    a = (dx * c + dy * si) / np.sqrt(d2[k, s, j] + 1e-12)
+                else:
+                    a = np.cos(sth[k, s] - win_heading[j - nl - npt])
+                a = a if a >= -1.0 else -1.0
+                cosine[k, s, j] = a if a <= 1.0 else 1.0
+    return cosine, d2
+
+
+@njit(cache=True)
+def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
+    """Each source's irradiance (N, 8, sources) from its angle off the sensor's axis: the cone
+    response cos(angle x 90 / half) inside the cone, 0 outside; lamps and point lights fall
+    off with the squared distance (softened by the core radius), windows do not."""
+    n, s_n, m = angle.shape
+    nl, npt = lamp_gain.shape[0], point_gain.shape[0]
+    out = np.empty((n, s_n, m))
+    for k in range(n):
+        for s in range(s_n):
+            for j in range(m):
+                a = angle[k, s, j]
+                g = np.cos(a * (np.pi / 2) / half) if a < half else 0.0
+                if j < nl:
+                    out[k, s, j] = g * lamp_gain[j] / (d2[k, s, j] + core2)
+                elif j < nl + npt:
+                    out[k, s, j] = g * point_gain[j - nl] / (d2[k, s, j] + core2)
+                else:
+                    out[k, s, j] = g * win_gain[j - nl - npt]
+    return out

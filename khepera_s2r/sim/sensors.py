@@ -16,7 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import lamp_rays, occlusion_rays, rays_may_hit
+from .kernels import lamp_rays, light_cosines, light_terms, occlusion_rays, rays_may_hit
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -73,6 +73,7 @@ class Sensors:
         pts = [li for li in arena.lights if li.kind == "point"]
         self.point_xyz = np.array([[li.x_m, li.y_m, li.z_m - profile.prox_height_m] for li in pts]).reshape(-1, 3)
         self.point_gain = np.array([li.intensity for li in pts]) * profile.light_half_distance_m**2
+        self.point_z2 = self.point_xyz[:, 2] ** 2
         win = [li for li in arena.lights if li.kind == "window"]
         self.win_heading = np.radians([li.heading_deg for li in win])
         self.win_gain = np.array([li.intensity * np.cos(np.radians(li.elevation_deg)) for li in win])
@@ -151,35 +152,26 @@ class Sensors:
 
     # -- light ---------------------------------------------------------------------------------
     def irradiance(self, sx, sy, sth, cx, cy) -> np.ndarray:
-        """Irradiance (N, 8) in lamp units at sensors (sx, sy, sth) of robots centred at (cx, cy)."""
-        pr = self.p
-        c, s = np.cos(sth), np.sin(sth)
+        """Irradiance (N, 8) in lamp units at sensors (sx, sy, sth) of robots centred at (cx, cy):
+        the ambient light, then the lamps (those hidden behind a solid put out), the point lights
+        and the windows, each through the angular response of the sensor's cone (Michel's model
+        with a 60-degree cone is cos(1.5 angle))."""
+        cosine, d2 = light_cosines(sx, sy, sth, self.lamp_xy, self.point_xyz, self.point_z2,
+                                   self.win_heading)
+        terms = light_terms(np.arccos(cosine), d2, self.p.light_cone_half_angle_rad,
+                            self.p.light_core_radius_m**2, self.lamp_gain, self.point_gain,
+                            self.win_gain)
+        nl, npt = len(self.lamp_xy), len(self.point_xyz)
         e = np.full(sx.shape, self.ambient)
-        if len(self.lamp_xy):
-            dx = self.lamp_xy[:, 0] - sx[..., None]                # (N, 8, L)
-            dy = self.lamp_xy[:, 1] - sy[..., None]
-            d2 = dx * dx + dy * dy
-            g = self._cone((dx * c[..., None] + dy * s[..., None]) / np.sqrt(d2 + 1e-12))
-            lit = g * self.lamp_gain / (d2 + pr.light_core_radius_m**2)
+        if nl:
+            lit = terms[..., :nl]
             self._occlude(lit, sx, sy, cx, cy)
             e = e + lit.sum(axis=-1)
-        if len(self.point_xyz):
-            dx = self.point_xyz[:, 0] - sx[..., None]
-            dy = self.point_xyz[:, 1] - sy[..., None]
-            d2 = dx * dx + dy * dy + self.point_xyz[:, 2] ** 2
-            g = self._cone((dx * c[..., None] + dy * s[..., None]) / np.sqrt(d2 + 1e-12))
-            e = e + (g * self.point_gain / (d2 + pr.light_core_radius_m**2)).sum(axis=-1)
+        if npt:
+            e = e + terms[..., nl:nl + npt].sum(axis=-1)
         if len(self.win_gain):
-            g = self._cone(np.cos(sth[..., None] - self.win_heading))
-            e = e + (g * self.win_gain).sum(axis=-1)
+            e = e + terms[..., nl + npt:].sum(axis=-1)
         return e
-
-    def _cone(self, cos_angle: np.ndarray) -> np.ndarray:
-        """Angular response: cos(angle * 90 / cone) inside the cone, 0 outside (Michel's model
-        with a 60-degree cone is cos(1.5 angle))."""
-        ang = np.arccos(np.minimum(np.maximum(cos_angle, -1.0), 1.0))
-        half = self.p.light_cone_half_angle_rad
-        return np.where(ang < half, np.cos(ang * (np.pi / 2) / half), 0.0)
 
     def _shadow_grid(self, arena: Arena, cells: int = 128) -> None:
         """Where in the arena a lamp can be hidden at all: per cell of a grid and lamp, whether
