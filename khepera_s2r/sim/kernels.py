@@ -19,52 +19,119 @@ from numba import njit
 
 
 @njit(cache=True)
-def rays_may_hit(fx, fy, ux, uy, cx, cy, d, nx, ny, range_m, margin, width_m, height_m,
-                 n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
-    """Which rays (K, 8, R) from sensors (fx, fy) (K, 8) along (ux, uy) can hit a solid, for
-    robots centred at (cx, cy) (K,) with signed distances d and outward normals n (K, M) to
-    the solids (walls, other boxes, then circles).
-
-    - The surrounding walls lie beyond the edges of the inner area: a ray with both ends inside
-      it, by ``margin``, misses them.
-    - Another box lies beyond the tangent line at its point closest to the robot's centre: a ray
-      reaches it only if it crosses that line (tested for robots within ``reach_m`` of one).
-    - Circles exactly: the ray's closest approach to the centre, within ``circle_reach2``
-      squared (radius plus margin)."""
-    k_n, s_n, r_n = ux.shape
-    hit = np.zeros((k_n, s_n, r_n), np.bool_)
-    n_circles = circles.shape[0]
-    for k in range(k_n):
-        near_box = False
+def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
+             n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
+    """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative
+    2-D test (``ir_rays``)."""
+    ex, ey = x0 + range_m * dx, y0 + range_m * dy
+    if (min(x0, ex) <= margin or max(x0, ex) >= width_m - margin
+            or min(y0, ey) <= margin or max(y0, ey) >= height_m - margin):
+        return True
+    if near_box:
         for b in range(n_walls, n_boxes):
-            near_box = near_box or d[k, b] < reach_m
-        near_circle = False
-        for q in range(n_circles):
-            near_circle = near_circle or d[k, n_boxes + q] < reach_m
+            ahead = (x0 - cx[k]) * nx[k, b] + (y0 - cy[k]) * ny[k, b]
+            depth = max((dx * nx[k, b] + dy * ny[k, b]) * -range_m, 0.0)
+            if depth + box_margin[b] >= d[k, b] + ahead:
+                return True
+    if near_circle:
+        for q in range(circles.shape[0]):
+            wx, wy = circles[q, 0] - x0, circles[q, 1] - y0
+            along = dx * wx + dy * wy
+            t = min(max(along, 0.0), range_m)                     # the closest point's
+            if wx * wx + wy * wy - t * (2 * along - t) <= circle_reach2[q]:   # squared distance
+                return True
+    return False
+
+
+@njit(cache=True)
+def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, d, nx, ny, range_m, margin,
+            width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
+    """The IR rays (K,) to cast, of sensors (N, 8) at (sx, sy) facing sth, each ray turned by
+    its offset: the (robot, sensor, ray) of each and its ends (K, 3) at the sensors' height.
+    With ``cull``, only rays of the robots flagged ``near`` that can hit a solid, by a
+    conservative 2-D test, given the centres' signed distances d and normals n (N, M):
+
+    - the surrounding walls lie beyond the edges of the inner area: a ray with both ends inside
+      it, by ``margin``, misses them;
+    - another box lies beyond the tangent line at its point closest to the robot's centre: a ray
+      reaches it only if it crosses that line (for robots within ``reach_m`` of one);
+    - circles exactly: the ray's closest approach to the centre, within ``circle_reach2``."""
+    n, s_n = sx.shape
+    r_n = offsets.shape[0]
+    size = n * s_n * r_n
+    index = np.empty((size, 3), np.int64)
+    frm, to = np.empty((size, 3)), np.empty((size, 3))
+    m = 0
+    for k in range(n):
+        if cull and not near[k]:
+            continue
+        near_box, near_circle = False, False
+        if cull:
+            for b in range(n_walls, n_boxes):
+                near_box = near_box or d[k, b] < reach_m
+            for q in range(circles.shape[0]):
+                near_circle = near_circle or d[k, n_boxes + q] < reach_m
         for s in range(s_n):
-            x0, y0 = fx[k, s], fy[k, s]
+            x0, y0 = sx[k, s], sy[k, s]
             for r in range(r_n):
-                dx, dy = ux[k, s, r], uy[k, s, r]
-                ex, ey = x0 + range_m * dx, y0 + range_m * dy
-                h = (min(x0, ex) <= margin or max(x0, ex) >= width_m - margin
-                     or min(y0, ey) <= margin or max(y0, ey) >= height_m - margin)
-                if not h and near_box:
-                    for b in range(n_walls, n_boxes):
-                        ahead = (x0 - cx[k]) * nx[k, b] + (y0 - cy[k]) * ny[k, b]
-                        depth = max((dx * nx[k, b] + dy * ny[k, b]) * -range_m, 0.0)
-                        if depth + box_margin[b] >= d[k, b] + ahead:
-                            h = True
-                            break
-                if not h and near_circle:
-                    for q in range(n_circles):
-                        wx, wy = circles[q, 0] - x0, circles[q, 1] - y0
-                        along = dx * wx + dy * wy
-                        t = min(max(along, 0.0), range_m)       # the closest point's
-                        if wx * wx + wy * wy - t * (2 * along - t) <= circle_reach2[q]:
-                            h = True                             # squared distance
-                            break
-                hit[k, s, r] = h
-    return hit
+                a = sth[k, s] + offsets[r]
+                dx, dy = np.cos(a), np.sin(a)
+                if cull and not _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin,
+                                         width_m, height_area_m, n_walls, n_boxes, near_box,
+                                         near_circle, box_margin, circles, circle_reach2):
+                    continue
+                index[m, 0], index[m, 1], index[m, 2] = k, s, r
+                frm[m, 0], frm[m, 1], frm[m, 2] = x0, y0, height_m
+                to[m, 0], to[m, 1], to[m, 2] = x0 + range_m * dx, y0 + range_m * dy, height_m
+                m += 1
+    return index[:m], frm[:m], to[:m]
+
+
+@njit(cache=True)
+def _interp(x, xp, fp):
+    """numpy's ``interp(x, xp, fp, right=0.0)`` for one value, formula for formula."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return 0.0
+    if x == xp[n - 1]:
+        return fp[n - 1]
+    j = np.searchsorted(xp, x, side="right") - 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    v = slope * (x - xp[j]) + fp[j]
+    if v != v:
+        v = slope * (x - xp[j + 1]) + fp[j + 1]
+        if v != v and fp[j] == fp[j + 1]:
+            v = fp[j]
+    return v
+
+
+@njit(cache=True)
+def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights):
+    """Proximity values (N, 8): each ray's hit fraction (1 for a ray not cast) through the
+    sensor's distance curve, weighted in the rays' order; 0 for robots not ``near`` (or every
+    robot, when no ray was cast)."""
+    r_n = weights.shape[0]
+    values = np.zeros((n, 8))
+    if index.shape[0] == 0:
+        return values
+    full = np.ones((n, 8, r_n))
+    for i in range(index.shape[0]):
+        full[index[i, 0], index[i, 1], index[i, 2]] = frac[i]
+    for k in range(n):
+        if cull and not near[k]:
+            continue
+        for s in range(8):
+            acc = 0.0
+            for r in range(r_n):
+                acc += weights[r] * _interp(full[k, s, r] * range_m, curve_m, curve_value)
+            values[k, s] = acc
+    return values
 
 
 @njit(cache=True)

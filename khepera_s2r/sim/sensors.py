@@ -16,7 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import lamp_rays, light_cosines, light_terms, occlusion_rays, rays_may_hit
+from .kernels import ir_rays, ir_values, lamp_rays, light_cosines, light_terms, occlusion_rays
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -105,40 +105,17 @@ class Sensors:
         (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid. ``sd``
         (3, N, M): the centres' signed distances and normals to the solids, if known."""
         pr = self.p
-        rng_m = pr.prox_range_m
-        values = np.zeros(sx.shape)
-        idx = np.flatnonzero(near) if self.cull else np.arange(len(sx))
-        if idx.size == 0:
-            return values
-        fx, fy = sx[idx], sy[idx]                                      # (K, 8)
-        ang = sth[idx][..., None] + self.ray_offsets                   # (K, 8, rays)
-        ux, uy = np.cos(ang), np.sin(ang)
-        if self.cull:
-            d, nx, ny = (self.geo.signed_distance(cx[idx], cy[idx]) if sd is None else sd[:, idx])
-            cast = self._may_hit(fx, fy, ux, uy, cx[idx], cy[idx], d, nx, ny)
-        else:
-            cast = np.ones(ang.shape, bool)
-        ki, si, ri = np.nonzero(cast)
-        if ki.size == 0:
-            return values
-        rx, ry = fx[ki, si], fy[ki, si]
-        frac = np.ones(cast.shape)
-        frac[ki, si, ri] = self._cast(rx, ry, rx + rng_m * ux[ki, si, ri], ry + rng_m * uy[ki, si, ri])
-        v = np.interp(frac * rng_m, pr.prox_curve_m, pr.prox_curve_value, right=0.0)
-        acc = np.zeros(v.shape[:2])
-        for j, w in enumerate(pr.prox_ray_weights):   # fixed order: same bits for any batch size
-            acc += w * v[..., j]
-        values[idx] = acc
-        return values
-
-    def _may_hit(self, fx, fy, ux, uy, cx, cy, d, nx, ny) -> np.ndarray:
-        """Which rays (K, 8, rays) from sensors (fx, fy) along (ux, uy) can hit a solid, for
-        robots centred at (cx, cy) with signed distances d and normals n (K, M) to the solids:
-        a conservative 2-D test, cheap next to a cast (``kernels.rays_may_hit``)."""
-        return rays_may_hit(fx, fy, ux, uy, cx, cy, d, nx, ny, self.p.prox_range_m, CULL_MARGIN_M,
-                            self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
-                            self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
-                            self.circ_reach2)
+        if sd is None:
+            sd = np.stack(self.geo.signed_distance(cx, cy))
+        index, frm, to = ir_rays(sx, sy, sth, near, self.ray_offsets, pr.prox_height_m, self.cull,
+                                 cx, cy, sd[0], sd[1], sd[2], pr.prox_range_m, CULL_MARGIN_M,
+                                 self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
+                                 self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
+                                 self.circ_reach2)
+        self.rays_cast += len(frm)
+        frac = cast_rays(self.client, frm, to) if len(frm) else np.ones(0)
+        return ir_values(len(sx), near, self.cull, index, frac, pr.prox_range_m, pr.prox_curve_m,
+                         pr.prox_curve_value, np.asarray(pr.prox_ray_weights, float))
 
     def _cast(self, fx, fy, tx, ty, client: int | None = None) -> np.ndarray:
         """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty), in
