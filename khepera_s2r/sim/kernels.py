@@ -349,3 +349,134 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
                 else:
                     out[k, s, j] = g * win_gain[j - nl - npt]
     return out
+
+
+# ---- motion and contacts ---------------------------------------------------------------------
+
+@njit(cache=True)
+def arc_piece(x, y, th, v, w, dt, pieces, i):
+    """Move the robots with more than ``i`` pieces along one piece of their exact arc (in
+    place): returns their rows, where they were and the chords' lengths."""
+    rows = np.flatnonzero(pieces > i)
+    x0, y0, chord = np.empty(rows.size), np.empty(rows.size), np.empty(rows.size)
+    for a in range(rows.size):
+        j = rows[a]
+        h = dt / pieces[j]
+        half = 0.5 * w[j] * h
+        z = np.pi * (half / np.pi)
+        c = v[j] * h * (np.sin(z) / z if z != 0 else 1.0)   # numpy's sinc: smooth through w = 0
+        x0[a], y0[a], chord[a] = x[j], y[j], abs(c)
+        x[j] = x0[a] + c * np.cos(th[j] + half)
+        y[j] = y0[a] + c * np.sin(th[j] + half)
+        th[j] = th[j] + 2 * half
+    return rows, x0, y0, chord
+
+
+@njit(cache=True)
+def _block(v, lo, n):
+    """numpy's pairwise sum of a run v[lo:lo + n] of at most 128 values: in order below 8,
+    else in eight interleaved partial sums added as a tree, then the rest in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += v[lo + i]
+        return res
+    r = v[lo:lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += v[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += v[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise(v, lo, n):
+    """numpy's pairwise sum of v[lo:lo + n] (what ``ndarray.sum`` does along a row): a longer
+    run is halved (at a multiple of 8) until the pieces are blocks. The halving is walked with
+    a stack of its own, as numba cannot cache a recursive function."""
+    if n <= 128:
+        return _block(v, lo, n)
+    los, ns, left = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64)
+    right = np.zeros(64, np.bool_)     # whether a frame's left half is done (in ``left``)
+    top, los[0], ns[0] = 0, lo, n
+    while True:
+        if ns[top] > 128:              # descend into the left half
+            h = ns[top] // 2 - (ns[top] // 2) % 8
+            los[top + 1], ns[top + 1], right[top + 1] = los[top], h, False
+            top += 1
+            continue
+        val = _block(v, los[top], ns[top])
+        while True:                    # hand the sum up to the frames that wait for it
+            top -= 1
+            if top < 0:
+                return val
+            if right[top]:
+                val = left[top] + val
+            else:
+                h = ns[top] // 2 - (ns[top] // 2) % 8
+                left[top], right[top] = val, True
+                top += 1
+                los[top], ns[top], right[top] = los[top - 1] + h, ns[top - 1] - h, False
+                break
+
+
+@njit(cache=True)
+def contacts(check, d, radius_m, eps_m, contact):
+    """Flag in ``contact`` the robots ``check`` (K,) within ``eps_m`` of a solid (distances d
+    (K, M)); returns the positions in ``check`` of those that penetrate one."""
+    inside = np.zeros(check.size, np.bool_)
+    for a in range(check.size):
+        contact[check[a]] = d[a].min() - radius_m < eps_m
+        inside[a] = (d[a] < radius_m).any()
+    return np.flatnonzero(inside)
+
+
+@njit(cache=True)
+def push_out(rows, d, nx, ny, x, y, radius_m):
+    """Push the robots ``rows`` out of the solids by their penetration along each normal (in
+    place); returns those the push moved (a push below rounding leaves a robot where it was,
+    and every further one would too)."""
+    m = d.shape[1]
+    px, py = np.empty(m), np.empty(m)
+    moved = np.zeros(rows.size, np.bool_)
+    for a in range(rows.size):
+        j = rows[a]
+        for q in range(m):
+            pen = radius_m - d[j, q]
+            pen = pen if pen >= 0.0 else 0.0
+            px[q], py[q] = pen * nx[j, q], pen * ny[j, q]
+        nx_, ny_ = x[j] + _pairwise(px, 0, m), y[j] + _pairwise(py, 0, m)
+        moved[a] = nx_ != x[j] or ny_ != y[j]
+        x[j], y[j] = nx_, ny_
+    return rows[moved]
+
+
+@njit(cache=True)
+def still_inside(rows, d, radius_m):
+    """The ``rows`` whose distances d still penetrate a solid."""
+    keep = np.zeros(rows.size, np.bool_)
+    for a in range(rows.size):
+        keep[a] = (d[rows[a]] < radius_m).any()
+    return rows[keep]
+
+
+@njit(cache=True)
+def settle(check, x, y, d, nx, ny, radius_m, eps_m, wx, wy, sd_at, sd, clearance):
+    """Write the robots ``check`` back: their positions (x, y), their distances and normals
+    kept for the next reading (``sd_at``, ``sd``), their clearance (a lower bound, 0 when
+    stuck); returns which of them are stuck inside a solid."""
+    stuck = np.zeros(check.size, np.bool_)
+    for a in range(check.size):
+        j = check[a]
+        wx[j], wy[j] = x[a], y[a]
+        sd_at[j, 0], sd_at[j, 1] = x[a], y[a]
+        sd[0, j], sd[1, j], sd[2, j] = d[a], nx[a], ny[a]
+        c = d[a].min() - radius_m
+        stuck[a] = c < -eps_m
+        clearance[j] = 0.0 if stuck[a] else (c if c >= 0.0 else 0.0)
+    return stuck

@@ -24,6 +24,7 @@ from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
+from .kernels import arc_piece, contacts, push_out, settle, still_inside
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -221,18 +222,11 @@ class World:
     def _move_kinematic(self, v, w, dt) -> None:
         """Move along the exact arc in pieces no longer than half the robot's radius, so no
         move jumps a solid; a piece that the push-out cannot make free is undone."""
-        pieces = np.maximum(1, np.ceil(np.abs(v) * dt / (0.5 * self.pr.radius_m))).astype(int)
+        pieces = np.maximum(1, np.ceil(np.abs(v) * dt / (0.5 * self.pr.radius_m))).astype(np.int64)
         contact = np.zeros(self.n, bool)
         for i in range(pieces.max()):
-            k = np.flatnonzero(pieces > i)
-            h = dt / pieces[k]
-            half = 0.5 * w[k] * h
-            chord = v[k] * h * np.sinc(half / np.pi)   # exact arc, smooth through w = 0
-            x0, y0 = self.x[k].copy(), self.y[k].copy()
-            self.x[k] = x0 + chord * np.cos(self.th[k] + half)
-            self.y[k] = y0 + chord * np.sin(self.th[k] + half)
-            self.th[k] = self.th[k] + 2 * half
-            stuck = self._resolve(np.abs(chord), only=k)
+            k, x0, y0, chord = arc_piece(self.x, self.y, self.th, v, w, dt, pieces, i)
+            stuck = self._resolve(chord, only=k)
             self.x[k[stuck]], self.y[k[stuck]] = x0[stuck], y0[stuck]
             contact[k] |= self.contact[k]
         self.contact = contact
@@ -255,28 +249,16 @@ class World:
             return np.zeros(len(only), bool)
         x, y = self.x[check], self.y[check]
         d, nx, ny = self.geo.signed_distance(x, y)
-        self.contact[check] = d.min(axis=1) - r < CONTACT_EPS_M
-        rows = np.flatnonzero((d < r).any(axis=1))   # the robots that penetrate a solid
+        rows = contacts(check, d, r, CONTACT_EPS_M, self.contact)   # those that penetrate
         for _ in range(iterations):
+            rows = push_out(rows, d, nx, ny, x, y, r)
             if rows.size == 0:
                 break
-            pen = np.maximum(r - d[rows], 0.0)
-            px = x[rows] + (pen * nx[rows]).sum(axis=1)
-            py = y[rows] + (pen * ny[rows]).sum(axis=1)
-            # a push below rounding leaves a robot where it was: every further one would too
-            rows, px, py = (a[(px != x[rows]) | (py != y[rows])] for a in (rows, px, py))
-            if rows.size == 0:
-                break
-            x[rows], y[rows] = px, py
-            d[rows], nx[rows], ny[rows] = self.geo.signed_distance(px, py)
-            rows = rows[(d[rows] < r).any(axis=1)]
-        self.x[check], self.y[check] = x, y
-        self._sd_at[check, 0], self._sd_at[check, 1] = x, y
-        self._sd[0, check], self._sd[1, check], self._sd[2, check] = d, nx, ny
-        self._clearance[check] = np.maximum(d.min(axis=1) - r, 0.0)
+            d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
+            rows = still_inside(rows, d, r)
         stuck = np.zeros(self.n, bool)
-        stuck[check] = d.min(axis=1) - r < -CONTACT_EPS_M
-        self._clearance[stuck] = 0.0
+        stuck[check] = settle(check, x, y, d, nx, ny, r, CONTACT_EPS_M, self.x, self.y,
+                              self._sd_at, self._sd, self._clearance)
         return stuck[only]
 
     # -- dynamic mode ---------------------------------------------------------------------------
