@@ -197,13 +197,14 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
 # (label, function, caller or None): time spent in ``function`` (called from ``caller``), minus
 # the time of the rows NESTED inside it
 PROFILE_ROWS = [
-    ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "_cast"), ("sensors.py", "proximity")),
+    ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "cast_rays"), ("sensors.py", "proximity")),
     ("IR culling and sensor model", ("sensors.py", "proximity"), None),
     ("light occlusion (its rays included)", ("sensors.py", "_occlude"), None),
     ("light model", ("sensors.py", "irradiance"), None),
     ("noise, quantizing, unchanged readings", ("world.py", "read"), None),
-    ("contacts (push-out)", ("world.py", "_resolve"), None),
+    ("contacts (push-out)", ("world.py", "_resolve"), ("world.py", "_move_kinematic")),
     ("motion, lamp hits", ("world.py", "advance"), None),
+    ("motion, lamp hits", ("tasks.py", "step"), None),
     ("detectors (perceptrons)", ("perceptron.py", "masks"), None),
     ("program stepping", ("program.py", "step"), None),
     ("program stepping", ("program.py", "wheel_speeds_batch"), None),

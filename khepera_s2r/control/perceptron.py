@@ -12,21 +12,60 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..files import Fields, load_json, write_atomic
 from ..robot import profile
-from .program import CONDITIONS, decision_mask
+from .program import CONDITIONS
 
 FORMAT = "khepera-s2r.perceptrons"
 SECTORS = ("left", "right", "front", "back")   # order of IOL IOR IOF IOB and ITL ITR ITF ITB
 SILENCE = {"target": "IT", "obstacle": "IO"}   # --silence KIND: detectors by name prefix
 
 
+def _scale() -> np.ndarray:
+    pr = profile()
+    return np.repeat([float(pr.prox_max), float(pr.light_max)], 8)
+
+
 def inputs(proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
     """The 16 perceptron inputs (N, 16) from integer frames (N, 8) and (N, 8)."""
-    pr = profile()
-    return np.concatenate([proximity, light], axis=-1) / np.repeat([float(pr.prox_max), float(pr.light_max)], 8)
+    return np.concatenate([proximity, light], axis=-1) / _scale()
+
+
+@njit(cache=True)
+def _dot(x, weights, j):
+    """Detector j's output for inputs x (16,): from 0, in the inputs' order (no BLAS, whose
+    order depends on the batch)."""
+    o = 0.0
+    for i in range(x.shape[0]):
+        o += x[i] * weights[j, i]
+    return o
+
+
+@njit(cache=True)
+def _outputs(x, weights):
+    out = np.empty((x.shape[0], weights.shape[0]))
+    for k in range(x.shape[0]):
+        for j in range(weights.shape[0]):
+            out[k, j] = _dot(x[k], weights, j)
+    return out
+
+
+@njit(cache=True)
+def _masks(proximity, light, scale, weights, thresholds):
+    out = np.empty(proximity.shape[0], np.uint8)
+    x = np.empty(16)
+    for k in range(proximity.shape[0]):
+        for i in range(8):
+            x[i], x[8 + i] = proximity[k, i] / scale[i], light[k, i] / scale[8 + i]
+        mask = 0
+        for j in range(8):
+            if _dot(x, weights, j) > thresholds[j]:
+                mask |= 1 << j
+        out[k] = mask
+    return out
 
 
 @dataclass(frozen=True)
@@ -36,13 +75,9 @@ class Detectors:
     meta: dict = field(default_factory=dict, compare=False)   # reference, training, calibration
 
     def outputs(self, x: np.ndarray) -> np.ndarray:
-        """o = w . x for inputs (N, 16) -> (N, 8). Summed in a fixed order so that a batch of
-        robots and a single robot get the same bits."""
-        terms = x[:, :, None] * self.weights.T                       # (N, 16, 8)
-        o = terms[:, 0] + 0.0   # as 0 + w0 x0 + w1 x1 + ..., signed zeros included
-        for k in range(1, x.shape[1]):
-            o += terms[:, k]
-        return o
+        """o = w . x for inputs (N, 16) -> (N, 8), summed in the inputs' order, so that a batch
+        of robots and a single robot get the same bits."""
+        return _outputs(np.atleast_2d(np.asarray(x, float)), self.weights)
 
     def decide(self, proximity: np.ndarray, light: np.ndarray):
         """Outputs (N, 8) and decisions (N, 8) bool for integer frames."""
@@ -50,8 +85,10 @@ class Detectors:
         return o, o > self.thresholds
 
     def masks(self, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
-        """Decisions packed as an 8-bit mask per robot (bit k = CONDITIONS[k])."""
-        return decision_mask(self.decide(proximity, light)[1])
+        """Decisions packed as an 8-bit mask per robot (bit k = CONDITIONS[k]): ``decide`` in
+        one compiled loop, the hot path of evolution."""
+        return _masks(np.atleast_2d(proximity), np.atleast_2d(light), _scale(), self.weights,
+                      np.asarray(self.thresholds, float))
 
     def silenced(self, kind: str) -> "Detectors":
         """These detectors with the target (ITx) or obstacle (IOx) ones never firing: the

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from ..files import Fields, load_json
@@ -69,9 +70,19 @@ def wheel_speeds(action_code: int, u_left: float, u_right: float) -> tuple[int, 
 
 def wheel_speeds_batch(action_codes: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``wheel_speeds`` over N robots: codes (N,), uniforms (N, 2) -> int64 speeds (N, 2)."""
-    codes = np.asarray(action_codes)
-    rand = np.minimum(np.floor(np.asarray(u, dtype=np.float64) * (2 * _C + 1)), 2 * _C) - _C
-    return np.where((codes == _RM)[:, None], rand.astype(np.int64), _SPEEDS[codes])
+    return _wheel_speeds(np.asarray(action_codes), np.asarray(u, dtype=np.float64), _SPEEDS, _RM, _C)
+
+
+@njit(cache=True)
+def _wheel_speeds(codes, u, speeds, rm, c):
+    out = np.empty((codes.shape[0], 2), np.int64)
+    for k in range(codes.shape[0]):
+        for side in range(2):
+            if codes[k] == rm:
+                out[k, side] = np.int64(min(np.floor(u[k, side] * (2 * c + 1)), 2 * c) - c)
+            else:
+                out[k, side] = speeds[codes[k], side]
+    return out
 
 
 def decision_mask(decisions: np.ndarray) -> np.ndarray:

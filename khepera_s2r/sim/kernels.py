@@ -351,6 +351,27 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
     return out
 
 
+@njit(cache=True)
+def quantize(prox, light, u, noisy, band, top):
+    """Integer frames (N, 8), (N, 8) of noise-free values: each times 1 + band (2u - 1) when
+    ``noisy`` (u (N, 16): proximity, then light), rounded half to even, within 0..top."""
+    n = prox.shape[0]
+    qp, ql = np.empty((n, 8), np.int64), np.empty((n, 8), np.int64)
+    for k in range(n):
+        for i in range(16):
+            v = prox[k, i] if i < 8 else light[k, i - 8]
+            if noisy:
+                v = v * (1.0 + band[i] * (2.0 * u[k, i] - 1.0))
+            v = np.rint(v)
+            v = v if v >= 0 else 0.0
+            v = v if v <= top[i] else top[i]
+            if i < 8:
+                qp[k, i] = np.int64(v)
+            else:
+                ql[k, i - 8] = np.int64(v)
+    return qp, ql
+
+
 # ---- motion and contacts ---------------------------------------------------------------------
 
 @njit(cache=True)

@@ -16,7 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import ir_rays, ir_values, lamp_rays, light_cosines, light_terms, occlusion_rays
+from .kernels import ir_rays, ir_values, lamp_rays, light_cosines, light_terms, occlusion_rays, quantize
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -88,7 +88,7 @@ class Sensors:
         self.inner = (arena.width_m, arena.height_m)
         self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
         self._noise_band = np.repeat([profile.prox_noise, profile.light_noise], 8)
-        self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8)
+        self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8).astype(float)
         self.rays_cast = 0   # running count, for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
@@ -205,14 +205,10 @@ class Sensors:
 
     def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)
-        are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light).
-        Both frames are computed as one (N, 16) array, column by column as if apart."""
-        pr = self.p
-        v = np.concatenate([prox, light], axis=-1)
-        if self.noise and u is not None:
-            v = v * (1.0 + self._noise_band * (2.0 * u - 1.0))
-        q = np.minimum(np.maximum(np.rint(v), 0), self._frame_max).astype(np.int64)
-        return q[:, :8], q[:, 8:]
+        are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light)."""
+        noisy = self.noise and u is not None
+        return quantize(prox, light, u if noisy else np.zeros((0, 16)), noisy, self._noise_band,
+                        self._frame_max)
 
     def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
         """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
