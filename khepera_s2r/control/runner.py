@@ -40,6 +40,7 @@ class Runner:
         self.cursor = Cursor(program)
         self.random_moves = NoiseBank([child(as_seed(seed), CONTROL)], 2)
         self.steps = 0
+        detectors.decide(np.zeros(8), np.zeros(8))   # compiled now, not late at a robot's first step
 
     def step(self, robot: Robot) -> Step:
         frame = robot.read()

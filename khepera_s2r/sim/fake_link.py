@@ -201,13 +201,14 @@ def make_fake(settings: FakeSettings) -> FakeKhepera:
     # Imported here: the simulator loads PyBullet, which opening a khepera-sim:// URL needs but
     # importing this module (the URL handler) does not.
     from .arena import load_arena
-    from .world import SimRobot
+    from .world import SimRobot, warm_up
 
     if isinstance(settings.seed, bool) or not isinstance(settings.seed, int) or settings.seed < 0:
         raise InputError("fake robot", f"must be an integer >= 0, got {settings.seed!r}", "seed")
     arena = load_arena(settings.arena)
     if settings.lamps is not None:
         arena = arena.with_lamps(settings.lamps)
+    warm_up(arena)   # so that the fake answers its first command in time
     return FakeKhepera(SimRobot(arena, settings.pose, settings.seed, settings.mode, settings.noise))
 
 

@@ -419,7 +419,8 @@ def _block(v, lo, n):
 def _pairwise(v, lo, n):
     """numpy's pairwise sum of v[lo:lo + n] (what ``ndarray.sum`` does along a row): a longer
     run is halved (at a multiple of 8) until the pieces are blocks. The halving is walked with
-    a stack of its own, as numba cannot cache a recursive function."""
+    a stack of its own, as numba cannot cache a recursive function. (numpy 1.x adds runs longer
+    than its 8192-value buffer buffer by buffer; no arena has a fraction as many solids.)"""
     if n <= 128:
         return _block(v, lo, n)
     los, ns, left = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64)

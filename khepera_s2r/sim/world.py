@@ -377,6 +377,20 @@ class SimRobot(Robot):
         return int(self.task.score[0]) if self.task.name == "lamps" else 0
 
 
+def warm_up(arena: Arena) -> None:
+    """Compile the kernels a simulated step uses (or load them from numba's cache): one step of
+    a throwaway robot, so that no real-time loop waits seconds at its first step."""
+    world = World(arena, 1)
+    try:   # against the west wall, so that the push-out runs too
+        world.reset(np.array([[0.9 * world.pr.radius_m, arena.height_m / 2, 180.0]]),
+                    [np.random.SeedSequence(0)])
+        world.read()
+        world.drive(np.array([1]), np.array([2]))
+        world.advance(0.1)
+    finally:
+        world.close()
+
+
 def parse_pose(text: str) -> tuple[float, float, float]:
     """``X,Y,DEG`` -> (x_m, y_m, heading_deg)."""
     try:
