@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import Fields, load_toml
 from ..paths import ARENAS
+from .kernels import distance_finish, distance_legs, segments_near
 
 WALL_HEIGHT_M = 0.05
 
@@ -131,8 +132,9 @@ class Geometry:
         """Signed distance from points (any shape S) to every solid, and the outward unit normal
         at the closest boundary point: arrays of shape S + (M,). The hot path of contacts, in
         ``kernels`` around numpy's ``hypot``."""
-        from .kernels import distance_finish, distance_legs
-        px, py = np.broadcast_arrays(np.asarray(px, float), np.asarray(py, float))
+        px, py = np.asarray(px, float), np.asarray(py, float)
+        if px.shape != py.shape:
+            px, py = np.broadcast_arrays(px, py)
         shape = px.shape + (len(self.box_c) + len(self.circ),)
         px, py = px.ravel(), py.ravel()
         args = (self.box_c, self.box_h, self.box_cos, self.box_sin, self.aligned, self.circ)
@@ -145,7 +147,6 @@ class Geometry:
         test (boxes and circles inflated by margin, ``kernels.segment_near``) that decides which
         occlusion rays are worth casting. ``skip`` (shape S + (M,), bool) excludes solids per
         segment."""
-        from .kernels import segments_near
         ax, ay, bx, by = np.broadcast_arrays(*(np.asarray(v, float) for v in (ax, ay, bx, by)))
         m = len(self.box_c) + len(self.circ)
         skip = np.zeros(m, bool) if skip is None else skip

@@ -19,6 +19,21 @@ from numba import njit
 
 
 @njit(cache=True)
+def sensor_poses(x, y, th, sensor_xy, sensor_heading):
+    """Positions and headings (N, 8) of the sensors of robots at (x, y) facing th (N,)."""
+    n, m = x.shape[0], sensor_xy.shape[0]
+    sx, sy, sth = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    for k in range(n):
+        c, s = np.cos(th[k]), np.sin(th[k])
+        for i in range(m):
+            ox, oy = sensor_xy[i, 0], sensor_xy[i, 1]
+            sx[k, i] = x[k] + c * ox - s * oy
+            sy[k, i] = y[k] + s * ox + c * oy
+            sth[k, i] = th[k] + sensor_heading[i]
+    return sx, sy, sth
+
+
+@njit(cache=True)
 def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
              n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
     """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative

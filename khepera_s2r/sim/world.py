@@ -24,7 +24,7 @@ from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
-from .kernels import arc_piece, contacts, push_out, settle, still_inside
+from .kernels import arc_piece, contacts, push_out, sensor_poses, settle, still_inside
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -147,11 +147,8 @@ class World:
         pr = self.pr
         if self.mode == "dynamic":
             return tuple(a[rows] for a in self._dyn_sensor_poses())
-        x, y, th = self.x[rows], self.y[rows], self.th[rows]
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        ox, oy = pr.sensor_xy_m[:, 0], pr.sensor_xy_m[:, 1]
-        return (x[:, None] + c * ox - s * oy, y[:, None] + s * ox + c * oy,
-                th[:, None] + pr.sensor_heading_rad)
+        return sensor_poses(self.x[rows], self.y[rows], self.th[rows], pr.sensor_xy_m,
+                            pr.sensor_heading_rad)
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """Integer frames (N, 8), (N, 8). The noise-free readings of a robot that has not moved
