@@ -200,7 +200,7 @@ PROFILE_ROWS = [
     ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "cast_rays"), ("sensors.py", "proximity")),
     ("IR culling and sensor model", ("sensors.py", "proximity"), None),
     ("light occlusion (its rays included)", ("sensors.py", "_occlude"), None),
-    ("light model", ("sensors.py", "irradiance"), None),
+    ("light model", ("sensors.py", "light_values"), None),
     ("noise, quantizing, unchanged readings", ("world.py", "read"), None),
     ("contacts (push-out)", ("world.py", "_resolve"), ("world.py", "_move_kinematic")),
     ("motion, lamp hits", ("world.py", "advance"), None),

@@ -367,6 +367,25 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
 
 
 @njit(cache=True)
+def light_values(terms, n_lamps, n_points, ambient, dark, bright):
+    """Light values (N, 8) from each source's irradiance (N, 8, sources): the ambient light plus
+    the lamps', the point lights' and the windows' sums (each numpy's pairwise sum), through
+    the sensor's response dark - (dark - bright) e / (1 + e)."""
+    n, s_n, m = terms.shape
+    out = np.empty((n, s_n))
+    for k in range(n):
+        for s in range(s_n):
+            e = ambient
+            lo = 0
+            for hi in (n_lamps, n_lamps + n_points, m):
+                if hi > lo:
+                    e = e + _pairwise(terms[k, s], lo, hi - lo)
+                lo = hi
+            out[k, s] = dark - (dark - bright) * e / (1.0 + e)
+    return out
+
+
+@njit(cache=True)
 def quantize(prox, light, u, noisy, band, top):
     """Integer frames (N, 8), (N, 8) of noise-free values: each times 1 + band (2u - 1) when
     ``noisy`` (u (N, 16): proximity, then light), rounded half to even, within 0..top."""

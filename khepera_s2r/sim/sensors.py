@@ -16,7 +16,8 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import ir_rays, ir_values, lamp_rays, light_cosines, light_terms, occlusion_rays, quantize
+from .kernels import (ir_rays, ir_values, lamp_rays, light_cosines, light_terms, light_values,
+                      occlusion_rays, quantize)
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -128,27 +129,20 @@ class Sensors:
         return cast_rays(self.client if client is None else client, frm, to)
 
     # -- light ---------------------------------------------------------------------------------
-    def irradiance(self, sx, sy, sth, cx, cy) -> np.ndarray:
-        """Irradiance (N, 8) in lamp units at sensors (sx, sy, sth) of robots centred at (cx, cy):
-        the ambient light, then the lamps (those hidden behind a solid put out), the point lights
-        and the windows, each through the angular response of the sensor's cone (Michel's model
-        with a 60-degree cone is cos(1.5 angle))."""
+    def light_values(self, sx, sy, sth, cx, cy) -> np.ndarray:
+        """Light values (N, 8) at sensors (sx, sy, sth) of robots centred at (cx, cy), from the
+        irradiance in lamp units: the ambient light, then the lamps (those hidden behind a solid
+        put out), the point lights and the windows, each through the angular response of the
+        sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
         cosine, d2 = light_cosines(sx, sy, sth, self.lamp_xy, self.point_xyz, self.point_z2,
                                    self.win_heading)
         terms = light_terms(np.arccos(cosine), d2, self.p.light_cone_half_angle_rad,
                             self.p.light_core_radius_m**2, self.lamp_gain, self.point_gain,
                             self.win_gain)
-        nl, npt = len(self.lamp_xy), len(self.point_xyz)
-        e = np.full(sx.shape, self.ambient)
-        if nl:
-            lit = terms[..., :nl]
-            self._occlude(lit, sx, sy, cx, cy)
-            e = e + lit.sum(axis=-1)
-        if npt:
-            e = e + terms[..., nl:nl + npt].sum(axis=-1)
-        if len(self.win_gain):
-            e = e + terms[..., nl + npt:].sum(axis=-1)
-        return e
+        if len(self.lamp_xy):
+            self._occlude(terms[..., :len(self.lamp_xy)], sx, sy, cx, cy)
+        return light_values(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
+                            float(self.p.light_dark), float(self.p.light_bright))
 
     def _shadow_grid(self, arena: Arena, cells: int = 128) -> None:
         """Where in the arena a lamp can be hidden at all: per cell of a grid and lamp, whether
@@ -187,21 +181,17 @@ class Sensors:
                                        CULL_MARGIN_ROUND_M, self._occlusion_margin(), g.box_c,
                                        g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
         blocked = np.zeros(len(l), bool)
-        for j, client in [(-1, self.client)] + list(enumerate(self.shadow_clients)):
-            ray = np.flatnonzero(world == j)
-            if ray.size:
-                blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], client) < 1.0
+        clients = [self.client] + self.shadow_clients
+        for j in np.flatnonzero(np.bincount(world + 2, minlength=len(clients) + 1)[1:]):
+            ray = np.flatnonzero(world == j - 1)   # world j - 1: the main one, or lamp j - 1's
+            blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], clients[j]) < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
-
-    def light(self, e: np.ndarray) -> np.ndarray:
-        pr = self.p
-        return pr.light_dark - (pr.light_dark - pr.light_bright) * e / (1.0 + e)
 
     # -- one frame -----------------------------------------------------------------------------
     def model(self, sx, sy, sth, cx, cy, near, sd=None):
         """Noise-free proximity and light values (N, 8) each, as floats."""
         return (self.proximity(sx, sy, sth, cx, cy, near, sd),
-                self.light(self.irradiance(sx, sy, sth, cx, cy)))
+                self.light_values(sx, sy, sth, cx, cy))
 
     def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)
