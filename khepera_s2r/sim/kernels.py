@@ -517,7 +517,8 @@ def still_inside(rows, d, radius_m):
     """The ``rows`` whose distances d still penetrate a solid."""
     keep = np.zeros(rows.size, np.bool_)
     for a in range(rows.size):
-        keep[a] = (d[rows[a]] < radius_m).any()
+        for q in range(d.shape[1]):
+            keep[a] = keep[a] or d[rows[a], q] < radius_m
     return rows[keep]
 
 
