@@ -31,7 +31,7 @@ from .sim.urdf import urdf_path
 from .seeding import child, rng
 from .sim.arena import OBSTACLE_GROUP, build_bodies, load_arena
 from .sim.bullet import pb
-from .sim.world import ROBOT_GROUP, SimRobot
+from .sim.world import ROBOT_GROUP, SimRobot, warm_up
 
 N_SINGLE = 3   # programs lived one robot at a time (the first ones of the population)
 
@@ -257,6 +257,8 @@ def run_benchmark(args) -> dict:
         what = "random programs (ramped half-and-half)"
     pose = start_pose(arena, child(root, 1))
     steps = args.steps
+    warm_up(arena)   # the kernels compiled (or loaded from numba's cache) before any clock starts
+    det.decide(np.zeros(8), np.zeros(8))
     print(f"robot move steps per CPU second of one process (per wall second for the pool and "
           f"evolution), {steps} steps per robot, {what}, default sensor models with noise; "
           f"the first {min(N_SINGLE, len(programs))} programs for the single robots")

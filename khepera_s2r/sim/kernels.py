@@ -4,9 +4,11 @@ on the overhead of a few hundred small calls rather than on arithmetic.
 Two kinds:
 - decisions (which rays can hit a solid): conservative 2-D tests whose rounding never matters;
 - values: the same IEEE operations, in the same order, as the numpy formulas they replaced, so
-  the bits are the same. They use no transcendental function but libm's sin and cos (numpy's
-  too); numpy keeps ``arccos`` and ``hypot``, whose SIMD versions differ from libm's in the last
-  bit on some machines. No fast-math: a fused multiply-add would change bits.
+  the bits are the same (``tests/test_kernels.py``). They use no transcendental function but
+  libm's sin and cos, which numpy 2 uses too (numpy 1.x on an AVX-512 processor has its own, so
+  there the bits differ, as they differ between numpy versions anyway); numpy keeps ``arccos``
+  and ``hypot``, whose SIMD versions differ from libm's. No fast-math: a fused multiply-add
+  would change bits.
 
 Compiled on first use and cached beside this file (``cache=True``), so only the first run after
 an install pays the compilation (seconds).

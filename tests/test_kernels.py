@@ -1,0 +1,121 @@
+"""The compiled kernels give numpy's bits: each value kernel against the numpy formula it replaced,
+on awkward inputs (signed zeros, ties, values at the curve's knots, long runs)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from khepera_s2r.control.perceptron import inputs, load_detectors
+from khepera_s2r.control.program import _C, _RM, _SPEEDS, wheel_speeds_batch
+from khepera_s2r.robot import profile
+from khepera_s2r.sim import kernels as K
+from khepera_s2r.sim.arena import Box, Geometry, load_arena
+
+RNG = np.random.default_rng(7)
+PR = profile()
+
+
+def spread(*shape):
+    """Values of every size and sign, some exactly zero."""
+    v = RNG.random(shape) * 10.0 ** RNG.uniform(-9, 2, shape) * RNG.choice([-1.0, 1.0], shape)
+    v[RNG.random(shape) < 0.05] = 0.0
+    return v
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 7, 8, 9, 15, 16, 17, 127, 128, 129, 300, 1000, 4097])
+def test_pairwise_sum_is_numpys(n):
+    for _ in range(5):
+        v = spread(n)
+        assert K._pairwise(v, 0, n) == v.sum()
+        if n:
+            assert K._pairwise(v, 0, n) == v.reshape(1, n).sum(axis=1)[0]
+
+
+def test_light_sums_are_numpys_over_views():
+    for m in (1, 2, 3, 6, 9):
+        terms = np.abs(spread(40, 8, m + 2))[..., :m]   # a view, as the light model sums one
+        out = K.light_values(np.ascontiguousarray(terms), m, 0, 0.1, 500.0, 20.0)
+        e = 0.1 + terms.sum(axis=-1)
+        assert np.array_equal(out, 500.0 - (500.0 - 20.0) * e / (1.0 + e))
+
+
+def test_interp_is_numpys_at_and_between_the_knots():
+    xp, fp = PR.prox_curve_m, PR.prox_curve_value
+    x = np.concatenate([xp, (xp[1:] + xp[:-1]) / 2, RNG.uniform(-0.01, 0.07, 2000), [np.nan]])
+    want = np.interp(x, xp, fp, right=0.0)
+    got = np.array([K._interp(v, xp, fp) for v in x])
+    assert np.array_equal(got, want, equal_nan=True)
+
+
+def test_arc_is_numpys_sinc_with_libms_sine_and_cosine():
+    """The arc uses libm's sin and cos (numpy 2's own; numpy 1.x on an AVX-512 processor has
+    others, so the reference takes them from ``math``)."""
+    n = 200
+    x, y, th = RNG.random(n), RNG.random(n), RNG.uniform(-4, 4, n)
+    v, w = spread(n), spread(n)
+    w[:20] = 0.0                                    # straight: sinc(0)
+    half = 0.5 * w * 0.1
+    z = np.pi * (half / np.pi)
+    sinc = np.array([math.sin(a) / a if a else 1.0 for a in z])
+    chord = v * 0.1 * sinc
+    want_x = x + chord * np.array([math.cos(a) for a in th + half])
+    want_th = th + 2 * half
+    rows, x0, y0, got_chord = K.arc_piece(x, y, th, v, w, 0.1, np.ones(n, np.int64), 0)
+    assert np.array_equal(rows, np.arange(n)) and np.array_equal(got_chord, np.abs(chord))
+    assert np.array_equal(x, want_x) and np.array_equal(th, want_th)
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0])
+def test_signed_distances_are_the_numpy_formulas(angle):
+    arena = load_arena("paper")
+    boxes = list(arena.walls()) + [Box(0.5, 0.5, 0.2, 0.1, angle), Box(0.2, 0.7, 0.1, 0.3, 0.0)]
+    geo = Geometry(boxes, [(0.8, 0.3, 0.05), (0.3, 0.2, 0.015)], [-1])
+    assert geo.aligned == (angle == 0)
+    px, py = RNG.uniform(-0.1, 1.1, 3000), RNG.uniform(-0.1, 1.1, 3000)   # inside boxes too
+    px[:3], py[:3] = 0.8, 0.3                                              # a circle's centre
+    d, nx, ny = geo.signed_distance(px, py)
+    nb = len(geo.box_c)
+    qx, qy = px[:, None] - geo.box_c[:, 0], py[:, None] - geo.box_c[:, 1]
+    if not geo.aligned:
+        qx, qy = qx * geo.box_cos + qy * geo.box_sin, qy * geo.box_cos - qx * geo.box_sin
+    ax, ay = np.abs(qx) - geo.box_h[:, 0], np.abs(qy) - geo.box_h[:, 1]
+    out = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
+    assert np.array_equal(d[:, :nb], np.where(out == 0.0, np.maximum(ax, ay), out))
+    r = np.hypot(px[:, None] - geo.circ[:, 0], py[:, None] - geo.circ[:, 1])
+    assert np.array_equal(d[:, nb:], r - geo.circ[:, 2])
+    safe = np.where(r > 0, r, 1.0)
+    assert np.array_equal(nx[:, nb:], np.where(r > 0, (px[:, None] - geo.circ[:, 0]) / safe, 1.0))
+    assert np.allclose(np.hypot(nx, ny), 1.0)
+
+
+def test_quantizing_is_the_numpy_formula():
+    prox, light = np.abs(spread(300, 8)) * 300, np.abs(spread(300, 8)) * 200
+    prox[:5], light[:5] = 0.5, 2.5                  # ties round half to even
+    u = RNG.random((300, 16))
+    band = np.repeat([PR.prox_noise, PR.light_noise], 8)
+    top = np.repeat([PR.prox_max, PR.light_max], 8).astype(float)
+    qp, ql = K.quantize(prox, light, u, True, band, top)
+    noisy = np.concatenate([prox, light], axis=1) * (1.0 + band * (2.0 * u - 1.0))
+    want = np.minimum(np.maximum(np.rint(noisy), 0), top).astype(np.int64)
+    assert np.array_equal(np.concatenate([qp, ql], axis=1), want)
+
+
+def test_detector_outputs_and_masks_are_the_running_sum():
+    det = load_detectors()
+    prox, light = RNG.integers(0, 1024, (400, 8)), RNG.integers(0, 526, (400, 8))
+    prox[:50] = 0
+    x = inputs(prox, light)
+    o = 0.0 + x[:, :1] * det.weights[:, 0]
+    for k in range(1, 16):
+        o = o + x[:, k:k + 1] * det.weights[:, k]
+    assert np.array_equal(det.outputs(x), o)
+    bits = (o > det.thresholds) * (1 << np.arange(8))
+    assert np.array_equal(det.masks(prox, light), bits.sum(axis=1))
+
+
+def test_wheel_speeds_are_the_numpy_formula():
+    codes, u = RNG.integers(0, len(_SPEEDS), 2000), RNG.random((2000, 2))
+    rand = (np.minimum(np.floor(u * (2 * _C + 1)), 2 * _C) - _C).astype(np.int64)
+    assert np.array_equal(wheel_speeds_batch(codes, u),
+                          np.where((codes == _RM)[:, None], rand, _SPEEDS[codes]))
