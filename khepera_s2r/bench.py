@@ -257,13 +257,18 @@ def run_benchmark(args) -> dict:
         what = "random programs (ramped half-and-half)"
     pose = start_pose(arena, child(root, 1))
     steps = args.steps
-    warm_up(arena)   # the kernels compiled (or loaded from numba's cache) before any clock starts
-    det.decide(np.zeros(8), np.zeros(8))
     print(f"robot move steps per CPU second of one process (per wall second for the pool and "
           f"evolution), {steps} steps per robot, {what}, default sensor models with noise; "
           f"the first {min(N_SINGLE, len(programs))} programs for the single robots")
     single = programs[:N_SINGLE]
     out = {}
+    # every row lived for two steps first: the kernels compiled (or loaded from numba's cache)
+    # before any clock starts
+    plain_loop(single[:1], det, arena, pose, 2)
+    for mode in ("dynamic", "kinematic"):
+        _single(single[:1], det, arena, pose, 2, mode)
+    _batched(programs, det, arena, pose, 2, 2)
+    warm_up(arena)
 
     def row(name, fn, *a):
         out[name], out[name + " (wall)"] = _timed(fn, *a)

@@ -106,10 +106,10 @@ class Sensors:
         (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid. ``sd``
         (3, N, M): the centres' signed distances and normals to the solids, if known."""
         pr = self.p
-        if sd is None:
-            sd = np.stack(self.geo.signed_distance(cx, cy))
+        # one memory layout whatever the caller's, so the kernel is compiled once
+        d, nx, ny = (np.ascontiguousarray(a) for a in (self.geo.signed_distance(cx, cy) if sd is None else sd))
         index, frm, to = ir_rays(sx, sy, sth, near, self.ray_offsets, pr.prox_height_m, self.cull,
-                                 cx, cy, sd[0], sd[1], sd[2], pr.prox_range_m, CULL_MARGIN_M,
+                                 cx, cy, d, nx, ny, pr.prox_range_m, CULL_MARGIN_M,
                                  self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
                                  self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
                                  self.circ_reach2)
