@@ -23,7 +23,7 @@ from .control.program import Cursor, Program, ramped_half_and_half, wheel_speeds
 from .control.runner import Runner
 from .errors import InputError
 from .evolve.executors import evaluate_population, local_pool
-from .evolve.fitness import Life, evaluate
+from .evolve.fitness import Life, evaluate, kept_world
 from .evolve.loop import Settings, start_pose
 from .files import load_json
 from .robot import profile
@@ -218,6 +218,15 @@ NESTED = {"IR culling and sensor model": ["IR ray casts (PyBullet rayTestBatch)"
           "motion, lamp hits": ["contacts (push-out)"]}
 
 
+def ray_counts(programs, det, arena, pose, steps, n) -> dict[str, tuple[int, int]]:
+    """Rays cast and rays that hit, by kind (IR, occlusion), in one batched evaluation."""
+    progs, seeds = _batch(programs, n)
+    counts = kept_world(arena, n, True).sensors.ray_hits
+    before = {k: tuple(v) for k, v in counts.items()}
+    evaluate(progs, det, Life(arena, steps), pose, seeds)
+    return {k: (counts[k][0] - before[k][0], counts[k][1] - before[k][1]) for k in counts}
+
+
 def profile_batch(programs, det, arena, pose, steps, n) -> list[tuple[str, float]]:
     """Seconds per category for one batched evaluation under cProfile (CPU time)."""
     progs, seeds = _batch(programs, n)
@@ -300,6 +309,12 @@ def run_benchmark(args) -> dict:
         for label, t in rows:
             print(f"  {label:<44} {t / (n * steps) * 1e6:>6.2f} us/robot-step  {100 * t / total:>5.1f} %")
         out["profile"] = dict(rows)
+        rays = ray_counts(programs, det, arena, pose, steps, n)
+        ir = dict(rows)["IR ray casts (PyBullet rayTestBatch)"] / max(rays["IR"][0], 1) * 1e6
+        print("  rays per robot-step: " + ", ".join(
+            f"{kind} {cast / (n * steps):.2f} ({100 * hit / max(cast, 1):.0f} % hit)"
+            for kind, (cast, hit) in rays.items()) + f"; {ir:.2f} us an IR ray")
+        out["rays"] = rays
     if args.evolve:
         out.update(_evolve(arena, det, args.workers, out["plain (wall)"], out["plain"]))
     if getattr(args, "tracking", False):

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from khepera_s2r.bench import load_programs, plain_loop, profile_batch
+from khepera_s2r.bench import load_programs, plain_loop, profile_batch, ray_counts
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program, ramped_half_and_half
 from khepera_s2r.errors import InputError
@@ -66,7 +66,8 @@ def test_bench_rows_ratios_scaling_pool_and_profile(tmp_path):
     out = proc.stdout
     for row in ("plain PyBullet loop (anchor)", "dynamic mode, 1 robot", "kinematic, 1 robot",
                 "kinematic, batch of 4", "kinematic, batch of 6", "pool, batch of 4, wall clock",
-                "x one", "free cores", "cost per robot-step", "IR ray casts", "Python around it"):
+                "x one", "free cores", "cost per robot-step", "IR ray casts", "Python around it",
+                "rays per robot-step: IR", "us an IR ray"):
         assert row in out, row
     assert "1.0x" in out.splitlines()[2]     # the anchor is the unit of every ratio
 
@@ -77,6 +78,14 @@ def test_profile_accounts_for_the_whole_batch():
     assert rows["IR ray casts (PyBullet rayTestBatch)"] > 0   # it starts facing a wall
     assert all(t >= 0 for label, t in rows.items() if label != "Python around it (evaluate loop, the rest)")
     assert len(rows) == 12
+
+
+def test_ray_counts_cast_and_hit():
+    progs = ramped_half_and_half(np.random.default_rng(0), 8)
+    rays = ray_counts(progs, DET, ARENA, (0.1, 0.5, 180.0), 40, 8)   # facing the west wall
+    assert set(rays) == {"IR", "occlusion"}
+    cast, hit = rays["IR"]
+    assert 0 < hit <= cast and all(0 <= h <= c for c, h in rays.values())
 
 
 def test_the_plain_loop_lives_its_lives():

@@ -42,7 +42,7 @@ class Results:
 _local = threading.local()   # worlds kept between calls, per thread (Dask may run several)
 
 
-def _world(arena: Arena, n: int, noise: bool) -> World:
+def kept_world(arena: Arena, n: int, noise: bool) -> World:
     """A world for n robots in this arena, kept between calls: a worker evaluates generation
     after generation in the same arena, and each new world costs a PyBullet connection and its
     bodies. ``reset`` starts every life afresh."""
@@ -63,7 +63,7 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     keeps the first hit's step and the distance to the nearest lit lamp at every step."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(poses, float), (n, 3))
-    world = _world(life.arena, n, life.noise)
+    world = kept_world(life.arena, n, life.noise)
     world.reset(poses, seeds)
     task = make_task(life.task, life.arena)
     task.reset(world.x, world.y)

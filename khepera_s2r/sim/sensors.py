@@ -90,7 +90,8 @@ class Sensors:
         self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
         self._noise_band = np.repeat([profile.prox_noise, profile.light_noise], 8)
         self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8).astype(float)
-        self.rays_cast = 0   # running count, for the benchmark
+        self.rays_cast = 0   # running count, for the benchmark ...
+        self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # ... by kind: [cast, hit]
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
     def close(self) -> None:
@@ -115,8 +116,13 @@ class Sensors:
                                  self.circ_reach2)
         self.rays_cast += len(frm)
         frac = cast_rays(self.client, frm, to) if len(frm) else np.ones(0)
+        self._count("IR", frac)
         return ir_values(len(sx), near, self.cull, index, frac, pr.prox_range_m, pr.prox_curve_m,
                          pr.prox_curve_value, np.asarray(pr.prox_ray_weights, float))
+
+    def _count(self, kind: str, frac: np.ndarray) -> None:
+        c = self.ray_hits[kind]
+        c[0], c[1] = c[0] + len(frac), c[1] + int(np.count_nonzero(frac < 1.0))
 
     def _cast(self, fx, fy, tx, ty, client: int | None = None) -> np.ndarray:
         """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty), in
@@ -184,7 +190,9 @@ class Sensors:
         clients = [self.client] + self.shadow_clients
         for j in np.flatnonzero(np.bincount(world + 2, minlength=len(clients) + 1)[1:]):
             ray = np.flatnonzero(world == j - 1)   # world j - 1: the main one, or lamp j - 1's
-            blocked[ray] = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], clients[j]) < 1.0
+            frac = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], clients[j])
+            self._count("occlusion", frac)
+            blocked[ray] = frac < 1.0
         lit[r[blocked], si[blocked], l[blocked]] = 0.0
 
     # -- one frame -----------------------------------------------------------------------------
