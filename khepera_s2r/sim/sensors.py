@@ -90,8 +90,7 @@ class Sensors:
         self.reach_m = float(np.hypot(*profile.sensor_xy_m.T).max() + profile.prox_range_m)
         self._noise_band = np.repeat([profile.prox_noise, profile.light_noise], 8)
         self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8).astype(float)
-        self.rays_cast = 0   # running count, for the benchmark ...
-        self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # ... by kind: [cast, hit]
+        self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # running [cast, hit], for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
 
     def close(self) -> None:
@@ -114,11 +113,14 @@ class Sensors:
                                  self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
                                  self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
                                  self.circ_reach2)
-        self.rays_cast += len(frm)
         frac = cast_rays(self.client, frm, to) if len(frm) else np.ones(0)
         self._count("IR", frac)
         return ir_values(len(sx), near, self.cull, index, frac, pr.prox_range_m, pr.prox_curve_m,
                          pr.prox_curve_value, np.asarray(pr.prox_ray_weights, float))
+
+    @property
+    def rays_cast(self) -> int:
+        return sum(cast for cast, _ in self.ray_hits.values())
 
     def _count(self, kind: str, frac: np.ndarray) -> None:
         c = self.ray_hits[kind]
@@ -131,7 +133,6 @@ class Sensors:
         frm, to = np.empty((k, 3)), np.empty((k, 3))
         frm[:, 0], frm[:, 1], frm[:, 2] = fx, fy, self.p.prox_height_m
         to[:, 0], to[:, 1], to[:, 2] = tx, ty, self.p.prox_height_m
-        self.rays_cast += k
         return cast_rays(self.client if client is None else client, frm, to)
 
     # -- light ---------------------------------------------------------------------------------
