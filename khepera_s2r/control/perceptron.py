@@ -8,6 +8,7 @@ IOL IOR IOF IOB and ITL ITR ITF ITB: ``SECTORS``.
 from __future__ import annotations
 
 import json
+from functools import lru_cache
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -24,9 +25,13 @@ SECTORS = ("left", "right", "front", "back")   # order of IOL IOR IOF IOB and IT
 SILENCE = {"target": "IT", "obstacle": "IO"}   # --silence KIND: detectors by name prefix
 
 
+@lru_cache(maxsize=None)
 def _scale() -> np.ndarray:
+    """Input = frame / scale, per input (computed once: the masks are the evolution's hot path)."""
     pr = profile()
-    return np.repeat([float(pr.prox_max), float(pr.light_max)], 8)
+    scale = np.repeat([float(pr.prox_max), float(pr.light_max)], 8)
+    scale.flags.writeable = False
+    return scale
 
 
 def inputs(proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
