@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from ..compiled import jit
 
 from ..errors import InputError
 from ..files import Fields, load_json, write_atomic
@@ -39,7 +39,7 @@ def inputs(proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
     return np.concatenate([proximity, light], axis=-1) / _scale()
 
 
-@njit(cache=True)
+@jit
 def _dot(x, weights, j):
     """Detector j's output for inputs x (16,): from 0, in the inputs' order (no BLAS, whose
     order depends on the batch)."""
@@ -49,7 +49,7 @@ def _dot(x, weights, j):
     return o
 
 
-@njit(cache=True)
+@jit
 def _outputs(x, weights):
     out = np.empty((x.shape[0], weights.shape[0]))
     for k in range(x.shape[0]):
@@ -58,7 +58,7 @@ def _outputs(x, weights):
     return out
 
 
-@njit(cache=True)
+@jit
 def _masks(proximity, light, scale, weights, thresholds):
     out = np.empty(proximity.shape[0], np.uint8)
     x = np.empty(16)

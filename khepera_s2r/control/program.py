@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from ..compiled import jit
 
 from ..errors import InputError
 from ..files import Fields, load_json
@@ -73,7 +73,7 @@ def wheel_speeds_batch(action_codes: np.ndarray, u: np.ndarray) -> np.ndarray:
     return _wheel_speeds(np.asarray(action_codes), np.asarray(u, dtype=np.float64), _SPEEDS, _RM, _C)
 
 
-@njit(cache=True)
+@jit
 def _wheel_speeds(codes, u, speeds, rm, c):
     out = np.empty((codes.shape[0], 2), np.int64)
     for k in range(codes.shape[0]):

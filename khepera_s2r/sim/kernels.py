@@ -7,20 +7,19 @@ Two kinds:
   the bits are the same (``tests/test_kernels.py``). They use no transcendental function but
   libm's sin and cos, which numpy 2 uses too (numpy 1.x on an AVX-512 processor has its own, so
   there the bits differ, as they differ between numpy versions anyway); numpy keeps ``arccos``
-  and ``hypot``, whose SIMD versions differ from libm's. No fast-math: a fused multiply-add
-  would change bits.
+  and ``hypot``, whose SIMD versions differ from libm's.
 
-Compiled on first use and cached beside this file (``cache=True``), so only the first run after
-an install pays the compilation (seconds).
+Compiled on first use and cached beside this file (``khepera_s2r.compiled``), so only the first
+run after an install pays the compilation (seconds).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..compiled import jit
 
 
-@njit(cache=True)
+@jit
 def sensor_poses(x, y, th, sensor_xy, sensor_heading):
     """Positions and headings (N, 8) of the sensors of robots at (x, y) facing th (N,)."""
     n, m = x.shape[0], sensor_xy.shape[0]
@@ -35,7 +34,7 @@ def sensor_poses(x, y, th, sensor_xy, sensor_heading):
     return sx, sy, sth
 
 
-@njit(cache=True)
+@jit
 def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
              n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
     """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative
@@ -60,7 +59,7 @@ def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, hei
     return False
 
 
-@njit(cache=True)
+@jit
 def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, d, nx, ny, range_m, margin,
             width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
     """The IR rays (K,) to cast, of sensors (N, 8) at (sx, sy) facing sth, each ray turned by
@@ -104,7 +103,7 @@ def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, d, nx, ny, range
     return index[:m], frm[:m], to[:m]
 
 
-@njit(cache=True)
+@jit
 def _interp(x, xp, fp):
     """numpy's ``interp(x, xp, fp, right=0.0)`` for one value, formula for formula."""
     n = xp.shape[0]
@@ -128,7 +127,7 @@ def _interp(x, xp, fp):
     return v
 
 
-@njit(cache=True)
+@jit
 def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights):
     """Proximity values (N, 8): each ray's hit fraction (1 for a ray not cast) through the
     sensor's distance curve, weighted in the rays' order; 0 for robots not ``near`` (or every
@@ -151,7 +150,7 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
     return values
 
 
-@njit(cache=True)
+@jit
 def _box_frame(px, py, box_c, box_cos, box_sin, aligned, b):
     """A point in box b's own frame (numpy's rotation formula; none for an unrotated box)."""
     qx, qy = px - box_c[b, 0], py - box_c[b, 1]
@@ -160,12 +159,12 @@ def _box_frame(px, py, box_c, box_cos, box_sin, aligned, b):
     return qx, qy
 
 
-@njit(cache=True)
+@jit
 def _positive(a):
     return a if a >= 0.0 else 0.0    # np.maximum(a, 0.0), signed zeros included
 
 
-@njit(cache=True)
+@jit
 def distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
     """The two legs (K, M) whose hypotenuse is the distance from points (K,) to each solid:
     a box's outside offsets along its axes, a circle's centre offset (``signed_distance``)."""
@@ -181,7 +180,7 @@ def distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
     return a, b
 
 
-@njit(cache=True)
+@jit
 def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles):
     """Signed distances and outward unit normals (K, M) from the hypotenuses of
     ``distance_legs`` (numpy's ``hypot``): inside a box, the distance to its nearest side."""
@@ -216,7 +215,7 @@ def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circle
     return d, nx, ny
 
 
-@njit(cache=True)
+@jit
 def segment_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles, skip):
     """Whether the segment a->b passes within ``margin`` of a solid not flagged in ``skip``
     (M,): a slab test in each box's frame, the closest approach to each circle's centre."""
@@ -257,7 +256,7 @@ def segment_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles
     return False
 
 
-@njit(cache=True)
+@jit
 def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles, skip):
     """``segment_near`` for segments (K,), with ``skip`` (K, M)."""
     out = np.zeros(ax.shape[0], np.bool_)
@@ -267,7 +266,7 @@ def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circle
     return out
 
 
-@njit(cache=True)
+@jit
 def lamp_rays(lit, sx, sy, cx, cy, lamp_xy, shadow, cell, use_grid):
     """The (robot, sensor, lamp) triples (K,) of sensors a lamp shines on, with the legs (K,)
     from the sensor to the lamp; with ``use_grid``, only from robots standing in a cell of
@@ -293,7 +292,7 @@ def lamp_rays(lit, sx, sy, cx, cy, lamp_xy, shadow, cell, use_grid):
     return r, si, li, dx, dy
 
 
-@njit(cache=True)
+@jit
 def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m, height_m,
                    cull, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles, skip):
     """The ends (K,) of the occlusion rays from sensors (fx, fy) along the legs (dx, dy) of
@@ -319,7 +318,7 @@ def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m
     return ex, ey, world
 
 
-@njit(cache=True)
+@jit
 def light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
     """For sensors (N, 8) at (sx, sy) facing sth: the cosine of the angle to each source
     (N, 8, lamps + points + windows), clipped to [-1, 1] for numpy's ``arccos``, and the
@@ -346,7 +345,7 @@ def light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
     return cosine, d2
 
 
-@njit(cache=True)
+@jit
 def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
     """Each source's irradiance (N, 8, sources) from its angle off the sensor's axis: the cone
     response cos(angle x 90 / half) inside the cone, 0 outside; lamps and point lights fall
@@ -368,7 +367,7 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
     return out
 
 
-@njit(cache=True)
+@jit
 def light_values(terms, n_lamps, n_points, ambient, dark, bright):
     """Light values (N, 8) from each source's irradiance (N, 8, sources): the ambient light plus
     the lamps', the point lights' and the windows' sums (each numpy's pairwise sum), through
@@ -387,7 +386,7 @@ def light_values(terms, n_lamps, n_points, ambient, dark, bright):
     return out
 
 
-@njit(cache=True)
+@jit
 def quantize(prox, light, u, noisy, band, top):
     """Integer frames (N, 8), (N, 8) of noise-free values: each times 1 + band (2u - 1) when
     ``noisy`` (u (N, 16): proximity, then light), rounded half to even, within 0..top."""
@@ -410,7 +409,7 @@ def quantize(prox, light, u, noisy, band, top):
 
 # ---- motion and contacts ---------------------------------------------------------------------
 
-@njit(cache=True)
+@jit
 def arc_piece(x, y, th, v, w, dt, pieces, i):
     """Move the robots with more than ``i`` pieces along one piece of their exact arc (in
     place): returns their rows, where they were and the chords' lengths."""
@@ -429,7 +428,7 @@ def arc_piece(x, y, th, v, w, dt, pieces, i):
     return rows, x0, y0, chord
 
 
-@njit(cache=True)
+@jit
 def _block(v, lo, n):
     """numpy's pairwise sum of a run v[lo:lo + n] of at most 128 values: in order below 8,
     else in eight interleaved partial sums added as a tree, then the rest in order."""
@@ -451,7 +450,7 @@ def _block(v, lo, n):
     return res
 
 
-@njit(cache=True)
+@jit
 def _pairwise(v, lo, n):
     """numpy's pairwise sum of v[lo:lo + n] (what ``ndarray.sum`` does along a row): a longer
     run is halved (at a multiple of 8) until the pieces are blocks. The halving is walked with
@@ -483,7 +482,7 @@ def _pairwise(v, lo, n):
                 break
 
 
-@njit(cache=True)
+@jit
 def contacts(check, d, radius_m, eps_m, contact):
     """Flag in ``contact`` the robots ``check`` (K,) within ``eps_m`` of a solid (distances d
     (K, M)); returns the positions in ``check`` of those that penetrate one."""
@@ -494,7 +493,7 @@ def contacts(check, d, radius_m, eps_m, contact):
     return np.flatnonzero(inside)
 
 
-@njit(cache=True)
+@jit
 def push_out(rows, d, nx, ny, x, y, radius_m):
     """Push the robots ``rows`` out of the solids by their penetration along each normal (in
     place); returns those the push moved (a push below rounding leaves a robot where it was,
@@ -514,7 +513,7 @@ def push_out(rows, d, nx, ny, x, y, radius_m):
     return rows[moved]
 
 
-@njit(cache=True)
+@jit
 def still_inside(rows, d, radius_m):
     """The ``rows`` whose distances d still penetrate a solid."""
     keep = np.zeros(rows.size, np.bool_)
@@ -524,7 +523,7 @@ def still_inside(rows, d, radius_m):
     return rows[keep]
 
 
-@njit(cache=True)
+@jit
 def settle(check, x, y, d, nx, ny, radius_m, eps_m, wx, wy, sd_at, sd, clearance):
     """Write the robots ``check`` back: their positions (x, y), their distances and normals
     kept for the next reading (``sd_at``, ``sd``), their clearance (a lower bound, 0 when
