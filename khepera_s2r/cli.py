@@ -681,6 +681,19 @@ def _terminate(signum, frame):
     raise Terminated
 
 
+def _signal_cause(e: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM behind an exception, if any: a signal's exception raised in Python
+    code that C calls back (numba loading a kernel's constants) reaches us as the cause of a
+    SystemError."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
@@ -689,7 +702,13 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        args.fn(args)
+        try:
+            args.fn(args)
+        except Exception as e:   # a signal raised inside a C callback (numba's) comes wrapped
+            stop = _signal_cause(e)
+            if stop is None:
+                raise
+            raise stop from None
     except KheperaError as e:
         print(f"khepera-s2r: error: {e}", file=sys.stderr)
         return e.exit_code

@@ -41,3 +41,15 @@ def test_ctrl_c_while_a_fresh_install_compiles(tmp_path):
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130 and err.strip() == "khepera-s2r: interrupted", err
+
+
+def test_a_signal_wrapped_by_a_c_callback_still_stops_the_command():
+    from khepera_s2r.cli import Terminated, _signal_cause
+    try:
+        try:
+            raise Terminated
+        except Terminated as t:
+            raise SystemError("returned a result with an exception set") from t
+    except SystemError as e:
+        assert isinstance(_signal_cause(e), Terminated)
+    assert _signal_cause(RuntimeError("a bug")) is None
