@@ -483,14 +483,86 @@ def _pairwise(v, lo, n):
 
 
 @jit
-def contacts(check, d, radius_m, eps_m, contact):
-    """Flag in ``contact`` the robots ``check`` (K,) within ``eps_m`` of a solid (distances d
-    (K, M)); returns the positions in ``check`` of those that penetrate one."""
+def command(left, right, speed_max, u, band, noisy, cmd, factor):
+    """Hold wheel commands (N,) clipped to the speed limit, and (when ``noisy``) each wheel's
+    distortion 1 + band (2u - 1) from uniforms u (N, 2), in place in cmd and factor (N, 2)."""
+    for k in range(cmd.shape[0]):
+        cmd[k, 0] = min(max(float(left[k]), -speed_max), speed_max)
+        cmd[k, 1] = min(max(float(right[k]), -speed_max), speed_max)
+        if noisy:
+            for side in range(2):
+                factor[k, side] = 1.0 + band[side] * (2.0 * u[k, side] - 1.0)
+
+
+@jit
+def velocities(cmd, factor, unit, wheel_base, dt, piece_m, travel, kinematic):
+    """The robots' speeds v and turn rates w (N,) under the held commands and, for the
+    kinematic mode, the wheels' travel over dt (in place) and the number of pieces (N,) no
+    longer than ``piece_m`` the move is cut into."""
+    n = cmd.shape[0]
+    v, w, pieces = np.empty(n), np.empty(n), np.ones(n, np.int64)
+    for k in range(n):
+        vl, vr = cmd[k, 0] * unit, cmd[k, 1] * unit
+        v[k] = 0.5 * (vl + vr) * factor[k, 0]
+        w[k] = (vr - vl) / wheel_base * factor[k, 1]
+        if kinematic:
+            for side in range(2):
+                travel[k, side] = travel[k, side] + cmd[k, side] * unit * dt
+            pieces[k] = np.int64(max(1.0, np.ceil(abs(v[k]) * dt / piece_m)))
+    return v, w, pieces
+
+
+@jit
+def piece_start(x, y, th, v, w, dt, pieces, i, clearance, sense_m, box_c, box_h, box_cos,
+                box_sin, aligned, circles):
+    """Piece i of the move (``arc_piece``), the moved robots' clearance lowered by their
+    chords (distance is 1-Lipschitz), and those that may now touch or see a solid: their rows,
+    positions and distance legs (``distance_legs``). Returns the moved rows and where they
+    were, then those."""
+    k, x0, y0, chord = arc_piece(x, y, th, v, w, dt, pieces, i)
+    near = np.zeros(k.size, np.bool_)
+    for a in range(k.size):
+        clearance[k[a]] = clearance[k[a]] - chord[a]
+        near[a] = clearance[k[a]] < sense_m
+    check = k[near]
+    px, py = x[check], y[check]
+    la, lb = distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles)
+    return k, x0, y0, check, px, py, la, lb
+
+
+@jit
+def first_push(check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, radius_m,
+               eps_m, contact):
+    """Distances of the robots ``check`` at (px, py) from their hypotenuses; flags in
+    ``contact`` (OR) those within ``eps_m`` of a solid and pushes out (``push_out``) those that
+    penetrate one. Returns the distances and normals, the pushed rows and their new legs."""
+    d, nx, ny = distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles)
     inside = np.zeros(check.size, np.bool_)
     for a in range(check.size):
-        contact[check[a]] = d[a].min() - radius_m < eps_m
+        if d[a].min() - radius_m < eps_m:
+            contact[check[a]] = True
         inside[a] = (d[a] < radius_m).any()
-    return np.flatnonzero(inside)
+    rows = push_out(np.flatnonzero(inside), d, nx, ny, px, py, radius_m)
+    la, lb = distance_legs(px[rows], py[rows], box_c, box_h, box_cos, box_sin, aligned, circles)
+    return d, nx, ny, rows, la, lb
+
+
+@jit
+def push_again(rows, px, py, hyp, d, nx, ny, box_c, box_h, box_cos, box_sin, aligned, circles,
+               radius_m, more):
+    """The pushed ``rows``' new distances (into d, nx, ny) from their hypotenuses; those still
+    inside a solid are pushed once more if ``more``. Returns the rows pushed and their legs."""
+    d2, nx2, ny2 = distance_finish(px[rows], py[rows], hyp, box_c, box_h, box_cos, box_sin,
+                                   aligned, circles)
+    for a in range(rows.size):
+        d[rows[a]], nx[rows[a]], ny[rows[a]] = d2[a], nx2[a], ny2[a]
+    rows = still_inside(rows, d, radius_m)
+    if more:
+        rows = push_out(rows, d, nx, ny, px, py, radius_m)
+    else:
+        rows = rows[:0]
+    la, lb = distance_legs(px[rows], py[rows], box_c, box_h, box_cos, box_sin, aligned, circles)
+    return rows, la, lb
 
 
 @jit
@@ -524,17 +596,29 @@ def still_inside(rows, d, radius_m):
 
 
 @jit
-def settle(check, x, y, d, nx, ny, radius_m, eps_m, wx, wy, sd_at, sd, clearance):
+def settle(check, x, y, d, nx, ny, radius_m, eps_m, wx, wy, sd_at, sd, clearance, k, x0, y0):
     """Write the robots ``check`` back: their positions (x, y), their distances and normals
     kept for the next reading (``sd_at``, ``sd``), their clearance (a lower bound, 0 when
-    stuck); returns which of them are stuck inside a solid."""
-    stuck = np.zeros(check.size, np.bool_)
+    stuck). A robot stuck inside a solid is then put back where it was before the piece: at
+    (x0, y0) of its row in ``k``."""
+    stuck = np.zeros(wx.shape[0], np.bool_)
     for a in range(check.size):
         j = check[a]
         wx[j], wy[j] = x[a], y[a]
         sd_at[j, 0], sd_at[j, 1] = x[a], y[a]
         sd[0, j], sd[1, j], sd[2, j] = d[a], nx[a], ny[a]
         c = d[a].min() - radius_m
-        stuck[a] = c < -eps_m
-        clearance[j] = 0.0 if stuck[a] else (c if c >= 0.0 else 0.0)
-    return stuck
+        stuck[j] = c < -eps_m
+        clearance[j] = 0.0 if stuck[j] else (c if c >= 0.0 else 0.0)
+    for a in range(k.size):
+        if stuck[k[a]]:
+            wx[k[a]], wy[k[a]] = x0[a], y0[a]
+
+
+@jit
+def onsets(contact, was, collisions):
+    """Contact that began this step (N,), counted into ``collisions``."""
+    onset = contact & ~was
+    for k in range(onset.size):
+        collisions[k] += onset[k]
+    return onset

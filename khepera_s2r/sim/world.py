@@ -24,7 +24,8 @@ from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
-from .kernels import arc_piece, contacts, push_out, sensor_poses, settle, still_inside
+from .kernels import (command, distance_legs, first_push, onsets, piece_start, push_again,
+                      sensor_poses, settle, velocities)
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -55,7 +56,8 @@ class World:
         self.client = pb.connect(pb.DIRECT)
         self.solid_ids = set(build_bodies(arena, self.client, OBSTACLE_GROUP | ROBOT_GROUP))
         self.sensors = Sensors(arena, self.client, pr, noise)
-        self.geo = self.sensors.geo
+        self.geo = g = self.sensors.geo
+        self._solids = (g.box_c, g.box_h, g.box_cos, g.box_sin, g.aligned, g.circ)
         self.reach_m = float(np.hypot(*pr.sensor_xy_m.T).max() + pr.prox_range_m)
         self.motor_band = np.array([pr.translation_noise, pr.rotation_noise])
         self.sense_m = self.reach_m - pr.radius_m   # a clearance below which sensors may see a solid
@@ -190,73 +192,62 @@ class World:
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
-        m = self.pr.speed_max_units
-        cmd = np.empty((self.n, 2))
-        cmd[:, 0], cmd[:, 1] = left, right
-        self.cmd = np.minimum(np.maximum(cmd, -m), m)
-        if self.noise:
-            u = self.motor_noise.next()
-            self.factor = 1.0 + self.motor_band * (2 * u - 1)
+        u = self.motor_noise.next() if self.noise else self.factor
+        command(left, right, float(self.pr.speed_max_units), u, self.motor_band, self.noise,
+                self.cmd, self.factor)
 
     def advance(self, dt: float) -> Events:
         """Let dt seconds pass with the held commands; returns this step's events."""
         pr = self.pr
-        vl, vr = self.cmd[:, 0] * pr.speed_unit_m_s, self.cmd[:, 1] * pr.speed_unit_m_s
-        v = 0.5 * (vl + vr) * self.factor[:, 0]
-        w = (vr - vl) / pr.wheel_base_m * self.factor[:, 1]
+        kinematic = self.mode == "kinematic"   # the encoders count wheel turns
+        v, w, pieces = velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
+                                  0.5 * pr.radius_m, self.wheel_travel_m, kinematic)
         was = self.contact
-        if self.mode == "dynamic":
-            self._advance_dynamic(v, w, dt)
+        if kinematic:
+            self._move_kinematic(v, w, dt, pieces)
         else:
-            self.wheel_travel_m += self.cmd * pr.speed_unit_m_s * dt   # encoders count wheel turns
-            self._move_kinematic(v, w, dt)
+            self._advance_dynamic(v, w, dt)
         self.t_ns += int(round(dt * 1e9))
-        onset = self.contact & ~was
-        self.collisions += onset
-        self.events = Events(onset)
+        self.events = Events(onsets(self.contact, was, self.collisions))
         return self.events
 
-    def _move_kinematic(self, v, w, dt) -> None:
+    def _move_kinematic(self, v, w, dt, pieces) -> None:
         """Move along the exact arc in pieces no longer than half the robot's radius, so no
-        move jumps a solid; a piece that the push-out cannot make free is undone."""
-        pieces = np.maximum(1, np.ceil(np.abs(v) * dt / (0.5 * self.pr.radius_m))).astype(np.int64)
-        contact = np.zeros(self.n, bool)
+        move jumps a solid; a piece that the push-out cannot make free is undone. Only robots
+        whose clearance (a lower bound: it falls by each piece's chord) is below ``sense_m``
+        are checked against the solids; their distances are kept for the next reading."""
+        self.contact = np.zeros(self.n, bool)
         for i in range(pieces.max()):
-            k, x0, y0, chord = arc_piece(self.x, self.y, self.th, v, w, dt, pieces, i)
-            stuck = self._resolve(chord, only=k)
-            self.x[k[stuck]], self.y[k[stuck]] = x0[stuck], y0[stuck]
-            contact[k] |= self.contact[k]
-        self.contact = contact
+            k, x0, y0, check, px, py, la, lb = piece_start(
+                self.x, self.y, self.th, v, w, dt, pieces, i, self._clearance, self.sense_m,
+                *self._solids)
+            if check.size:
+                self._push_free(check, px, py, la, lb, k, x0, y0)
 
     # -- contacts ----------------------------------------------------------------------
-    def _resolve(self, moved_m: np.ndarray | None = None, iterations: int = 3, only=None):
-        """Push robots out of the solids they penetrate; records contact before resolution.
-        ``_clearance`` is kept as a lower bound: a robot that moved less than its clearance
-        cannot touch anything (distance is 1-Lipschitz), so only the others are checked: those
-        that may touch, or see, a solid. Their distances are kept for the next reading."""
-        r = self.pr.radius_m
-        if moved_m is None:
-            check, self._clearance = np.arange(self.n), np.zeros(self.n)
-            only = check
-        else:
-            self._clearance[only] = self._clearance[only] - moved_m
-            check = only[self._clearance[only] < self.sense_m]
-        self.contact = np.zeros(self.n, bool)
-        if check.size == 0:
-            return np.zeros(len(only), bool)
-        x, y = self.x[check], self.y[check]
-        d, nx, ny = self.geo.signed_distance(x, y)
-        rows = contacts(check, d, r, CONTACT_EPS_M, self.contact)   # those that penetrate
-        for _ in range(iterations):
-            rows = push_out(rows, d, nx, ny, x, y, r)
+    def _resolve(self) -> None:
+        """Push every robot out of the solids it penetrates, recording contact first."""
+        check = np.arange(self.n)
+        self.contact, self._clearance = np.zeros(self.n, bool), np.zeros(self.n)
+        px, py = self.x.copy(), self.y.copy()
+        la, lb = distance_legs(px, py, *self._solids)
+        empty = np.zeros(0, np.int64)
+        self._push_free(check, px, py, la, lb, empty, empty.astype(float), empty.astype(float))
+
+    def _push_free(self, check, px, py, la, lb, k, x0, y0, iterations: int = 3) -> None:
+        """Flag contact for the robots ``check`` at (px, py), with the legs of their distances
+        to the solids, push those that penetrate out along the normals (up to ``iterations``
+        times), and settle them (``kernels.settle``: those still stuck go back to (x0, y0))."""
+        r, geo = self.pr.radius_m, self._solids
+        d, nx, ny, rows, la, lb = first_push(check, px, py, np.hypot(la, lb), *geo, r,
+                                             CONTACT_EPS_M, self.contact)
+        for i in range(iterations):
             if rows.size == 0:
                 break
-            d[rows], nx[rows], ny[rows] = self.geo.signed_distance(x[rows], y[rows])
-            rows = still_inside(rows, d, r)
-        stuck = np.zeros(self.n, bool)
-        stuck[check] = settle(check, x, y, d, nx, ny, r, CONTACT_EPS_M, self.x, self.y,
-                              self._sd_at, self._sd, self._clearance)
-        return stuck[only]
+            rows, la, lb = push_again(rows, px, py, np.hypot(la, lb), d, nx, ny, *geo, r,
+                                      i < iterations - 1)
+        settle(check, px, py, d, nx, ny, r, CONTACT_EPS_M, self.x, self.y, self._sd_at, self._sd,
+               self._clearance, k, x0, y0)
 
     # -- dynamic mode ---------------------------------------------------------------------------
     def _advance_dynamic(self, v, w, dt) -> None:
