@@ -35,6 +35,29 @@ def sensor_poses(x, y, th, sensor_xy, sensor_heading):
 
 
 @jit
+def read_rows(x, y, th, seen, every, sensor_xy, sensor_heading, clearance, sense_m, sd_at):
+    """What a read must model: the robots that moved since the last read (all if ``every``),
+    whose poses are then noted in ``seen`` (3, N); their sensors' poses (K, 8), which of them
+    may see a solid (clearance below ``sense_m``), their centres, and the positions of the near
+    ones whose centre distances (kept at ``sd_at``) are stale."""
+    n = x.shape[0]
+    moved = np.zeros(n, np.bool_)
+    for k in range(n):
+        moved[k] = every or x[k] != seen[0, k] or y[k] != seen[1, k] or th[k] != seen[2, k]
+        seen[0, k], seen[1, k], seen[2, k] = x[k], y[k], th[k]
+    rows = np.flatnonzero(moved)
+    cx, cy = x[rows], y[rows]
+    sx, sy, sth = sensor_poses(cx, cy, th[rows], sensor_xy, sensor_heading)
+    near = np.empty(rows.size, np.bool_)
+    stale = np.zeros(rows.size, np.bool_)
+    for a in range(rows.size):
+        j = rows[a]
+        near[a] = clearance[j] < sense_m
+        stale[a] = near[a] and (sd_at[j, 0] != cx[a] or sd_at[j, 1] != cy[a])
+    return rows, sx, sy, sth, near, cx, cy, np.flatnonzero(stale)
+
+
+@jit
 def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
              n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
     """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative
@@ -148,6 +171,15 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
                 acc += weights[r] * _interp(full[k, s, r] * range_m, curve_m, curve_value)
             values[k, s] = acc
     return values
+
+
+@jit
+def ir_and_cosines(n, near, cull, index, frac, range_m, curve_m, curve_value, weights, sx, sy,
+                   sth, lamp_xy, point_xyz, point_z2, win_heading):
+    """``ir_values`` and ``light_cosines`` in one call: the step's two models meet here."""
+    values = ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights)
+    cosine, d2 = light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading)
+    return values, cosine, d2
 
 
 @jit
@@ -267,11 +299,15 @@ def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circle
 
 
 @jit
-def lamp_rays(lit, sx, sy, cx, cy, lamp_xy, shadow, cell, use_grid):
-    """The (robot, sensor, lamp) triples (K,) of sensors a lamp shines on, with the legs (K,)
-    from the sensor to the lamp; with ``use_grid``, only from robots standing in a cell of
-    ``shadow`` (gx, gy, L) where that lamp can be hidden (all, should one stand off the grid)."""
-    n, s_n, l_n = lit.shape
+def terms_and_lamp_rays(angle, d2, half, core2, lamp_gain, point_gain, win_gain, sx, sy, cx, cy,
+                        lamp_xy, shadow, cell, use_grid):
+    """``light_terms``, then the (robot, sensor, lamp) triples (K,) of sensors a lamp shines
+    on, with the sensors' positions and the legs (K,) from each to its lamp; with
+    ``use_grid``, only from robots standing in a cell of ``shadow`` (gx, gy, L) where that lamp
+    can be hidden (all, should one stand off the grid)."""
+    terms = light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain)
+    n, s_n = sx.shape
+    l_n = lamp_xy.shape[0]
     ix, iy = np.floor(cx / cell), np.floor(cy / cell)
     for k in range(n):
         if not (ix[k] >= 0 and iy[k] >= 0 and ix[k] < shadow.shape[0] and iy[k] < shadow.shape[1]):
@@ -282,26 +318,30 @@ def lamp_rays(lit, sx, sy, cx, cy, lamp_xy, shadow, cell, use_grid):
     for k in range(n):
         for s in range(s_n):
             for j in range(l_n):
-                if lit[k, s, j] > 0 and (not use_grid or shadow[int(ix[k]), int(iy[k]), j]):
+                if terms[k, s, j] > 0 and (not use_grid or shadow[int(ix[k]), int(iy[k]), j]):
                     r[m], si[m], li[m] = k, s, j
                     m += 1
     r, si, li = r[:m], si[:m], li[:m]
-    dx, dy = np.empty(m), np.empty(m)
+    fx, fy, dx, dy = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     for i in range(m):
-        dx[i], dy[i] = lamp_xy[li[i], 0] - sx[r[i], si[i]], lamp_xy[li[i], 1] - sy[r[i], si[i]]
-    return r, si, li, dx, dy
+        fx[i], fy[i] = sx[r[i], si[i]], sy[r[i], si[i]]
+        dx[i], dy[i] = lamp_xy[li[i], 0] - fx[i], lamp_xy[li[i], 1] - fy[i]
+    return terms, r, si, li, fx, fy, dx, dy
 
 
 @jit
 def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m, height_m,
-                   cull, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles, skip):
-    """The ends (K,) of the occlusion rays from sensors (fx, fy) along the legs (dx, dy) of
-    length ``dist`` (numpy's hypot) to 1 mm short of the lamp post, and the world each is cast
-    in: the lamp's own (its index), the main one (-1: a sensor outside the arena), or none (-2:
-    with ``cull``, a ray that passes near no solid that can hide its lamp; from outside, the
-    line from the robot's centre to the lamp)."""
-    k_n = r.shape[0]
+                   height_ray_m, cull, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin,
+                   circles, skip):
+    """The occlusion rays to cast, from sensors (fx, fy) along the legs (dx, dy) of length
+    ``dist`` (numpy's hypot) to 1 mm short of the lamp post, grouped by the world each is cast
+    in: the main one (a sensor outside the arena), then each lamp's own. With ``cull``, a ray
+    that passes near no solid that can hide its lamp is not cast (from outside the arena, the
+    line from the robot's centre to the lamp is tested). Returns the positions of the rays
+    cast (K,) in the order of their ends (K, 3) and the count per world (1 + lamps,)."""
+    k_n, l_n = r.shape[0], lamp_xy.shape[0]
     ex, ey, world = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
+    counts = np.zeros(l_n + 1, np.int64)
     for i in range(k_n):
         a = dist[i] - lamp_r[li[i]] - 1e-3
         stop = (a if a >= 1e-4 else 1e-4) / (dist[i] if dist[i] >= 1e-9 else 1e-9)
@@ -314,8 +354,16 @@ def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m
         elif cull:
             keep = segment_near(fx[i], fy[i], ex[i], ey[i], ray_margin, box_c, box_h, box_cos,
                                 box_sin, circles, skip[li[i]])
-        world[i] = (-1 if outside else li[i]) if keep else -2
-    return ex, ey, world
+        world[i] = (0 if outside else li[i] + 1) if keep else -1
+        if keep:
+            counts[world[i]] += 1
+    order = np.argsort(world, kind="mergesort")[k_n - counts.sum():]
+    frm, to = np.empty((order.size, 3)), np.empty((order.size, 3))
+    for q in range(order.size):
+        i = order[q]
+        frm[q, 0], frm[q, 1], frm[q, 2] = fx[i], fy[i], height_ray_m
+        to[q, 0], to[q, 1], to[q, 2] = ex[i], ey[i], height_ray_m
+    return order, frm, to, counts
 
 
 @jit
@@ -368,10 +416,14 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
 
 
 @jit
-def light_values(terms, n_lamps, n_points, ambient, dark, bright):
-    """Light values (N, 8) from each source's irradiance (N, 8, sources): the ambient light plus
-    the lamps', the point lights' and the windows' sums (each numpy's pairwise sum), through
-    the sensor's response dark - (dark - bright) e / (1 + e)."""
+def light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden):
+    """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps
+    ``hidden`` (K,) behind a solid from sensor (r, si) are put out (in place): the ambient
+    light plus the lamps', the point lights' and the windows' sums (each numpy's pairwise sum),
+    through the sensor's response dark - (dark - bright) e / (1 + e)."""
+    for i in range(hidden.shape[0]):
+        if hidden[i]:
+            terms[r[i], si[i], li[i]] = 0.0
     n, s_n, m = terms.shape
     out = np.empty((n, s_n))
     for k in range(n):

@@ -16,8 +16,8 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import (ir_rays, ir_values, lamp_rays, light_cosines, light_terms, light_values,
-                      occlusion_rays, quantize)
+from .kernels import (ir_and_cosines, ir_rays, light_terms, light_values, occlusion_rays, quantize,
+                      terms_and_lamp_rays)
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -81,6 +81,8 @@ class Sensors:
         a = profile.prox_ray_half_angle_rad
         k = len(profile.prox_ray_weights)
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
+        self.ray_weights = np.asarray(profile.prox_ray_weights, float)
+        self._none = (np.zeros(0, np.int64),) * 3 + (np.zeros(0, bool),)   # no lamp hidden
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
@@ -99,12 +101,16 @@ class Sensors:
                 pb.disconnect(c)
         self.shadow_clients = []
 
-    # -- proximity -----------------------------------------------------------------------------
-    def proximity(self, sx: np.ndarray, sy: np.ndarray, sth: np.ndarray, cx: np.ndarray,
-                  cy: np.ndarray, near: np.ndarray, sd: np.ndarray | None = None) -> np.ndarray:
-        """Noise-free values (N, 8) for sensors at (sx, sy) facing sth on robots centred at
-        (cx, cy); only robots flagged ``near`` (N,) can be within range of a solid. ``sd``
-        (3, N, M): the centres' signed distances and normals to the solids, if known."""
+    # -- one frame -----------------------------------------------------------------------------
+    def model(self, sx, sy, sth, cx, cy, near, sd=None):
+        """Noise-free proximity and light values (N, 8) each, as floats, for sensors at (sx, sy)
+        facing sth on robots centred at (cx, cy); only robots flagged ``near`` (N,) can be
+        within range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals to
+        the solids, if known.
+
+        Light: the irradiance in lamp units is the ambient light, then the lamps (those hidden
+        behind a solid put out), the point lights and the windows, each through the angular
+        response of the sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
         pr = self.p
         # one memory layout whatever the caller's, so the kernel is compiled once
         d, nx, ny = (np.ascontiguousarray(a) for a in (self.geo.signed_distance(cx, cy) if sd is None else sd))
@@ -115,8 +121,23 @@ class Sensors:
                                  self.circ_reach2)
         frac = cast_rays(self.client, frm, to) if len(frm) else np.ones(0)
         self._count("IR", frac)
-        return ir_values(len(sx), near, self.cull, index, frac, pr.prox_range_m, pr.prox_curve_m,
-                         pr.prox_curve_value, np.asarray(pr.prox_ray_weights, float))
+        prox, cosine, d2 = ir_and_cosines(len(sx), near, self.cull, index, frac, pr.prox_range_m,
+                                          pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
+                                          sx, sy, sth, self.lamp_xy, self.point_xyz, self.point_z2,
+                                          self.win_heading)
+        angle = np.arccos(cosine)
+        gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
+                 self.point_gain, self.win_gain)
+        if self.shadow is None:   # no lamp can be hidden
+            terms, hidden = light_terms(angle, d2, *gains), self._none
+        else:
+            terms, r, si, li, fx, fy, dx, dy = terms_and_lamp_rays(
+                angle, d2, *gains, sx, sy, cx, cy, self.lamp_xy, self.shadow, self.shadow_cell,
+                self.cull)
+            hidden = r, si, li, self._hidden(r, li, fx, fy, dx, dy, cx, cy)
+        light = light_values(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
+                             float(pr.light_dark), float(pr.light_bright), *hidden)
+        return prox, light
 
     @property
     def rays_cast(self) -> int:
@@ -125,31 +146,6 @@ class Sensors:
     def _count(self, kind: str, frac: np.ndarray) -> None:
         c = self.ray_hits[kind]
         c[0], c[1] = c[0] + len(frac), c[1] + int(np.count_nonzero(frac < 1.0))
-
-    def _cast(self, fx, fy, tx, ty, client: int | None = None) -> np.ndarray:
-        """Hit fractions of horizontal rays at the sensors' height from (fx, fy) to (tx, ty), in
-        the main world or in ``client``."""
-        k = len(fx)
-        frm, to = np.empty((k, 3)), np.empty((k, 3))
-        frm[:, 0], frm[:, 1], frm[:, 2] = fx, fy, self.p.prox_height_m
-        to[:, 0], to[:, 1], to[:, 2] = tx, ty, self.p.prox_height_m
-        return cast_rays(self.client if client is None else client, frm, to)
-
-    # -- light ---------------------------------------------------------------------------------
-    def light_values(self, sx, sy, sth, cx, cy) -> np.ndarray:
-        """Light values (N, 8) at sensors (sx, sy, sth) of robots centred at (cx, cy), from the
-        irradiance in lamp units: the ambient light, then the lamps (those hidden behind a solid
-        put out), the point lights and the windows, each through the angular response of the
-        sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
-        cosine, d2 = light_cosines(sx, sy, sth, self.lamp_xy, self.point_xyz, self.point_z2,
-                                   self.win_heading)
-        terms = light_terms(np.arccos(cosine), d2, self.p.light_cone_half_angle_rad,
-                            self.p.light_core_radius_m**2, self.lamp_gain, self.point_gain,
-                            self.win_gain)
-        if len(self.lamp_xy):
-            self._occlude(terms[..., :len(self.lamp_xy)], sx, sy, cx, cy)
-        return light_values(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
-                            float(self.p.light_dark), float(self.p.light_bright))
 
     def _shadow_grid(self, arena: Arena, cells: int = 128) -> None:
         """Where in the arena a lamp can be hidden at all: per cell of a grid and lamp, whether
@@ -169,38 +165,31 @@ class Sensors:
     def _occlusion_margin(self) -> float:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
-    def _occlude(self, lit, sx, sy, cx, cy) -> None:
-        """Zero the contributions (N, 8, L) of lamps hidden behind a solid: a ray from each sensor
-        that sees a lamp to the lamp post's surface, cast only if the robot stands where that
-        lamp can be hidden at all and the ray passes near a solid that can hide it.
+    def _hidden(self, r, li, fx, fy, dx, dy, cx, cy) -> np.ndarray:
+        """Which of the lines (K,) from a sensor at (fx, fy) of robot r to lamp li a solid
+        hides: a ray to the lamp post's surface, cast only if the robot stands where that lamp
+        can be hidden at all and the ray passes near a solid that can hide it.
 
         A sensor outside the arena (only the perceptron training places robots there) can have
         a wall between it and a lamp: its rays go to the main world, and are cast where the
         line from the robot's centre to the lamp passes near an interior solid."""
-        if self.shadow is None:
-            return
-        r, si, l, dx, dy = lamp_rays(lit, sx, sy, cx, cy, self.lamp_xy, self.shadow,
-                                     self.shadow_cell, self.cull)
-        fx, fy = sx[r, si], sy[r, si]
+        hidden = np.zeros(len(r), bool)
+        if len(r) == 0:
+            return hidden
         g = self.interior
-        ex, ey, world = occlusion_rays(r, l, fx, fy, dx, dy, np.hypot(dx, dy), cx, cy, self.lamp_xy,
-                                       self.lamp_r, self.inner[0], self.inner[1], self.cull,
-                                       CULL_MARGIN_ROUND_M, self._occlusion_margin(), g.box_c,
-                                       g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
-        blocked = np.zeros(len(l), bool)
-        clients = [self.client] + self.shadow_clients
-        for j in np.flatnonzero(np.bincount(world + 2, minlength=len(clients) + 1)[1:]):
-            ray = np.flatnonzero(world == j - 1)   # world j - 1: the main one, or lamp j - 1's
-            frac = self._cast(fx[ray], fy[ray], ex[ray], ey[ray], clients[j])
-            self._count("occlusion", frac)
-            blocked[ray] = frac < 1.0
-        lit[r[blocked], si[blocked], l[blocked]] = 0.0
-
-    # -- one frame -----------------------------------------------------------------------------
-    def model(self, sx, sy, sth, cx, cy, near, sd=None):
-        """Noise-free proximity and light values (N, 8) each, as floats."""
-        return (self.proximity(sx, sy, sth, cx, cy, near, sd),
-                self.light_values(sx, sy, sth, cx, cy))
+        order, frm, to, counts = occlusion_rays(
+            r, li, fx, fy, dx, dy, np.hypot(dx, dy), cx, cy, self.lamp_xy, self.lamp_r,
+            self.inner[0], self.inner[1], self.p.prox_height_m, self.cull, CULL_MARGIN_ROUND_M,
+            self._occlusion_margin(), g.box_c, g.box_h, g.box_cos, g.box_sin, g.circ,
+            self.lamp_skip)
+        lo = 0
+        for client, c in zip([self.client] + self.shadow_clients, counts):
+            if c:   # the main world, then each lamp's own
+                frac = cast_rays(client, frm[lo:lo + c], to[lo:lo + c])
+                self._count("occlusion", frac)
+                hidden[order[lo:lo + c]] = frac < 1.0
+                lo += c
+        return hidden
 
     def quantize(self, prox, light, u: np.ndarray | None):
         """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)

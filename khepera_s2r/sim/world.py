@@ -25,7 +25,7 @@ from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
 from .kernels import (command, distance_legs, first_push, onsets, piece_start, push_again,
-                      sensor_poses, settle, velocities)
+                      read_rows, settle, velocities)
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -144,51 +144,27 @@ class World:
         return np.stack([self.x, self.y, h], axis=1)
 
     # -- the robot interface, batched -----------------------------------------------------------
-    def sensor_poses(self, rows=slice(None)):
-        """Sensor positions and headings (N, 8) each, of all robots or of ``rows``."""
-        pr = self.pr
-        if self.mode == "dynamic":
-            return tuple(a[rows] for a in self._dyn_sensor_poses())
-        return sensor_poses(self.x[rows], self.y[rows], self.th[rows], pr.sensor_xy_m,
-                            pr.sensor_heading_rad)
-
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """Integer frames (N, 8), (N, 8). The noise-free readings of a robot that has not moved
         since the last read are reused: they depend on nothing else while the arena stays as it
         was at ``reset`` (whatever changes lamps or solids mid-life must set ``_seen = None``)."""
         u = self.sense_noise.next() if self.noise else None
-        pose = (self.x, self.y, self.th)
-        if self._seen is None or self.mode == "dynamic":
-            self._clean = self._model(slice(None))
-        else:   # a robot that has not moved since the last read sees what it saw then
-            moved = np.flatnonzero((self.x != self._seen[0]) | (self.y != self._seen[1])
-                                   | (self.th != self._seen[2]))
-            if moved.size == self.n:
-                self._clean = self._model(slice(None))
-            elif moved.size:
-                prox, light = self._model(moved)
-                self._clean[0][moved], self._clean[1][moved] = prox, light
-        self._seen = tuple(a.copy() for a in pose)
+        pr, every = self.pr, self._seen is None or self.mode == "dynamic"
+        if self._seen is None:
+            self._seen, self._clean = np.empty((3, self.n)), (np.empty((self.n, 8)), np.empty((self.n, 8)))
+        rows, sx, sy, sth, near, cx, cy, stale = read_rows(
+            self.x, self.y, self.th, self._seen, every, pr.sensor_xy_m, pr.sensor_heading_rad,
+            self._clearance, self.sense_m, self._sd_at)
+        if rows.size:
+            if self.mode == "dynamic":
+                sx, sy, sth = self._dyn_sensor_poses()
+            if stale.size:   # the contacts did not compute them where these robots stand
+                g = rows[stale]
+                self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx[stale], cy[stale])
+                self._sd_at[g, 0], self._sd_at[g, 1] = cx[stale], cy[stale]
+            prox, light = self.sensors.model(sx, sy, sth, cx, cy, near, self._sd[:, rows])
+            self._clean[0][rows], self._clean[1][rows] = prox, light
         return self.sensors.quantize(*self._clean, u)
-
-    def _model(self, rows):
-        """Noise-free readings (K, 8), (K, 8) of ``rows``."""
-        sx, sy, sth = self.sensor_poses(rows)
-        near = self._clearance[rows] < self.sense_m
-        x, y = self.x[rows], self.y[rows]
-        return self.sensors.model(sx, sy, sth, x, y, near, self._centre_distances(rows, near, x, y))
-
-    def _centre_distances(self, rows, near, x, y) -> np.ndarray:
-        """Signed distances and normals (3, K, M) from the centres of ``rows`` to the solids,
-        valid for the ``near`` ones: those the contacts computed where the robots now stand are
-        reused (the others are computed)."""
-        at = self._sd_at[rows]
-        stale = np.flatnonzero(near & ((at[:, 0] != x) | (at[:, 1] != y)))
-        if stale.size:
-            g = np.arange(self.n)[rows][stale]
-            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(x[stale], y[stale])
-            self._sd_at[g, 0], self._sd_at[g, 1] = x[stale], y[stale]
-        return self._sd[:, rows]
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
