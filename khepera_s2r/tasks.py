@@ -1,7 +1,8 @@
 """What the robot is asked to do, apart from the world's physics (as dm_control keeps its tasks
 apart from its physics): per step a task looks at where N robots are and whether they touched a
 solid, counts what it rewards and gives the fitness (lower is better). The batched evaluator, the
-single simulated robot and a tracked real run use the same objects. Numpy only: no simulator.
+single simulated robot and a tracked real run use the same objects. No simulator: numpy, and
+one compiled loop for the hits.
 
 - ``LampTask`` (``lamps``, the paper's): find the lamps. A hit is the robot's centre entering
   ``HIT_RADIUS_M`` of a lit lamp; that lamp counts again once the robot has been ``REARM_RADIUS_M``
@@ -15,9 +16,28 @@ from __future__ import annotations
 
 import numpy as np
 
+from .compiled import jit
+
 HIT_RADIUS_M = 0.10     # a hit: the robot's centre enters 10 cm of a lit lamp ...
 REARM_RADIUS_M = 0.20   # ... and the lamp counts again once the robot is 20 cm away
 CELL_M = 0.10           # the avoid task's grid
+
+
+@jit
+def _lamp_events(dist, armed, score, index, hit_m, rearm_m):
+    """Hits from the distances (N, L) to the lamps: a robot hits the first armed lamp it is
+    within ``hit_m`` of (counted in ``score``), which stays disarmed until it is farther than
+    ``rearm_m`` (``armed`` updated in place)."""
+    event = np.full(dist.shape[0], -1)
+    for k in range(dist.shape[0]):
+        for j in range(dist.shape[1]):
+            new = armed[k, j] and dist[k, j] < hit_m
+            if new and event[k] < 0:
+                event[k] = index[j]
+            armed[k, j] = (armed[k, j] and not new) or dist[k, j] > rearm_m
+        if event[k] >= 0:
+            score[k] += 1
+    return event
 
 
 def lamp_fitness(collisions, hits, steps: int):
@@ -51,16 +71,10 @@ class LampTask:
 
     def step(self, x, y, collided) -> np.ndarray:
         """This step's event per robot: the number of the lamp hit, or -1."""
-        event = np.full(len(self.armed), -1)
         if len(self.lamps) == 0:
-            return event
-        dist = self.distances(x, y)
-        new = self.armed & (dist < HIT_RADIUS_M)
-        self.armed = (self.armed & ~new) | (dist > REARM_RADIUS_M)
-        any_new = new.any(axis=1)
-        event[any_new] = self.index[new[any_new].argmax(axis=1)]
-        self.score += any_new
-        return event
+            return np.full(len(self.armed), -1)
+        return _lamp_events(self.distances(x, y), self.armed, self.score, self.index,
+                            HIT_RADIUS_M, REARM_RADIUS_M)
 
     def fitness(self, collisions, steps: int) -> np.ndarray:
         return lamp_fitness(collisions, self.score, steps)
