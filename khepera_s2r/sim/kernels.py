@@ -58,7 +58,7 @@ def read_rows(x, y, th, seen, every, sensor_xy, sensor_heading, clearance, sense
 
 
 @jit
-def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
+def _may_hit(x0, y0, dx, dy, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
              n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
     """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative
     2-D test (``ir_rays``)."""
@@ -68,9 +68,9 @@ def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, hei
         return True
     if near_box:
         for b in range(n_walls, n_boxes):
-            ahead = (x0 - cx[k]) * nx[k, b] + (y0 - cy[k]) * ny[k, b]
-            depth = max((dx * nx[k, b] + dy * ny[k, b]) * -range_m, 0.0)
-            if depth + box_margin[b] >= d[k, b] + ahead:
+            ahead = (x0 - cx) * nx[b] + (y0 - cy) * ny[b]
+            depth = max((dx * nx[b] + dy * ny[b]) * -range_m, 0.0)
+            if depth + box_margin[b] >= d[b] + ahead:
                 return True
     if near_circle:
         for q in range(circles.shape[0]):
@@ -83,12 +83,13 @@ def _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin, width_m, hei
 
 
 @jit
-def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, d, nx, ny, range_m, margin,
+def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, sd, rows, range_m, margin,
             width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
     """The IR rays (K,) to cast, of sensors (N, 8) at (sx, sy) facing sth, each ray turned by
     its offset: the (robot, sensor, ray) of each and its ends (K, 3) at the sensors' height.
     With ``cull``, only rays of the robots flagged ``near`` that can hit a solid, by a
-    conservative 2-D test, given the centres' signed distances d and normals n (N, M):
+    conservative 2-D test, given the centres' signed distances and normals ``sd`` (3, ., M),
+    robot k's in row rows[k]:
 
     - the surrounding walls lie beyond the edges of the inner area: a ray with both ends inside
       it, by ``margin``, misses them;
@@ -105,17 +106,18 @@ def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, d, nx, ny, range
         if cull and not near[k]:
             continue
         near_box, near_circle = False, False
+        d, nx, ny = sd[0, rows[k]], sd[1, rows[k]], sd[2, rows[k]]
         if cull:
             for b in range(n_walls, n_boxes):
-                near_box = near_box or d[k, b] < reach_m
+                near_box = near_box or d[b] < reach_m
             for q in range(circles.shape[0]):
-                near_circle = near_circle or d[k, n_boxes + q] < reach_m
+                near_circle = near_circle or d[n_boxes + q] < reach_m
         for s in range(s_n):
             x0, y0 = sx[k, s], sy[k, s]
             for r in range(r_n):
                 a = sth[k, s] + offsets[r]
                 dx, dy = np.cos(a), np.sin(a)
-                if cull and not _may_hit(x0, y0, dx, dy, k, cx, cy, d, nx, ny, range_m, margin,
+                if cull and not _may_hit(x0, y0, dx, dy, cx[k], cy[k], d, nx, ny, range_m, margin,
                                          width_m, height_area_m, n_walls, n_boxes, near_box,
                                          near_circle, box_margin, circles, circle_reach2):
                     continue
@@ -174,12 +176,19 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
 
 
 @jit
-def ir_and_cosines(n, near, cull, index, frac, range_m, curve_m, curve_value, weights, sx, sy,
-                   sth, lamp_xy, point_xyz, point_z2, win_heading):
-    """``ir_values`` and ``light_cosines`` in one call: the step's two models meet here."""
-    values = ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights)
+def ir_and_cosines(near, cull, index, frac, range_m, curve_m, curve_value, weights, rows, clean,
+                   sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
+    """``ir_values`` of the robots ``rows`` into clean[0] (N, 8), and ``light_cosines``: the
+    step's two models meet here. Returns the cosines, the squared distances and the number of
+    rays that hit."""
+    values = ir_values(rows.size, near, cull, index, frac, range_m, curve_m, curve_value, weights)
+    hits = 0
+    for i in range(frac.size):
+        hits += frac[i] < 1.0
+    for a in range(rows.size):
+        clean[0, rows[a]] = values[a]
     cosine, d2 = light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading)
-    return values, cosine, d2
+    return cosine, d2, hits
 
 
 @jit
@@ -436,6 +445,17 @@ def light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hid
                 lo = hi
             out[k, s] = dark - (dark - bright) * e / (1.0 + e)
     return out
+
+
+@jit
+def light_frames(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden, rows, clean,
+                 u, noisy, band, top):
+    """``light_values`` of the robots ``rows`` into clean[1] (N, 8), then every robot's frames
+    from clean (``quantize``)."""
+    light = light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden)
+    for a in range(rows.size):
+        clean[1, rows[a]] = light[a]
+    return quantize(clean[0], clean[1], u, noisy, band, top)
 
 
 @jit

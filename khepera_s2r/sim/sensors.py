@@ -16,7 +16,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import (ir_and_cosines, ir_rays, light_terms, light_values, occlusion_rays, quantize,
+from .kernels import (ir_and_cosines, ir_rays, light_frames, light_terms, occlusion_rays,
                       terms_and_lamp_rays)
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
@@ -83,6 +83,7 @@ class Sensors:
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
         self.ray_weights = np.asarray(profile.prox_ray_weights, float)
         self._none = (np.zeros(0, np.int64),) * 3 + (np.zeros(0, bool),)   # no lamp hidden
+        self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
@@ -102,29 +103,30 @@ class Sensors:
         self.shadow_clients = []
 
     # -- one frame -----------------------------------------------------------------------------
-    def model(self, sx, sy, sth, cx, cy, near, sd=None):
-        """Noise-free proximity and light values (N, 8) each, as floats, for sensors at (sx, sy)
-        facing sth on robots centred at (cx, cy); only robots flagged ``near`` (N,) can be
-        within range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals to
-        the solids, if known.
+    def update(self, clean, rows, sx, sy, sth, cx, cy, near, sd, u):
+        """Model the sensors of the robots ``rows`` (K,) of a batch of N: sensors at (sx, sy)
+        facing sth (K, 8), centres at (cx, cy) (K,); only those flagged ``near`` can be within
+        range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals to the
+        solids (valid for the near ones). Their noise-free proximity and light values go to
+        ``clean`` (2, N, 8); returns the integer frames of all N robots from clean: proximity
+        (N, 8) in 0..1023 and light (N, 8) in 0..525, with multiplicative noise from uniform
+        [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None.
 
         Light: the irradiance in lamp units is the ambient light, then the lamps (those hidden
         behind a solid put out), the point lights and the windows, each through the angular
         response of the sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
         pr = self.p
-        # one memory layout whatever the caller's, so the kernel is compiled once
-        d, nx, ny = (np.ascontiguousarray(a) for a in (self.geo.signed_distance(cx, cy) if sd is None else sd))
         index, frm, to = ir_rays(sx, sy, sth, near, self.ray_offsets, pr.prox_height_m, self.cull,
-                                 cx, cy, d, nx, ny, pr.prox_range_m, CULL_MARGIN_M,
+                                 cx, cy, sd, rows, pr.prox_range_m, CULL_MARGIN_M,
                                  self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
                                  self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
                                  self.circ_reach2)
-        frac = cast_rays(self.client, frm, to) if len(frm) else np.ones(0)
-        self._count("IR", frac)
-        prox, cosine, d2 = ir_and_cosines(len(sx), near, self.cull, index, frac, pr.prox_range_m,
+        frac = cast_rays(self.client, frm, to) if len(frm) else self._no_rays
+        cosine, d2, hits = ir_and_cosines(near, self.cull, index, frac, pr.prox_range_m,
                                           pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
-                                          sx, sy, sth, self.lamp_xy, self.point_xyz, self.point_z2,
-                                          self.win_heading)
+                                          rows, clean, sx, sy, sth, self.lamp_xy, self.point_xyz,
+                                          self.point_z2, self.win_heading)
+        self._count("IR", len(frac), hits)
         angle = np.arccos(cosine)
         gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
                  self.point_gain, self.win_gain)
@@ -135,17 +137,33 @@ class Sensors:
                 angle, d2, *gains, sx, sy, cx, cy, self.lamp_xy, self.shadow, self.shadow_cell,
                 self.cull)
             hidden = r, si, li, self._hidden(r, li, fx, fy, dx, dy, cx, cy)
-        light = light_values(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
-                             float(pr.light_dark), float(pr.light_bright), *hidden)
-        return prox, light
+        noisy = self.noise and u is not None
+        return light_frames(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
+                            float(pr.light_dark), float(pr.light_bright), *hidden, rows, clean,
+                            u if noisy else self._no_noise, noisy, self._noise_band,
+                            self._frame_max)
+
+    def model(self, sx, sy, sth, cx, cy, near):
+        """Noise-free proximity and light values (N, 8) each, as floats (``update``)."""
+        clean = np.empty((2, len(sx), 8))
+        self.update(clean, np.arange(len(sx)), sx, sy, sth, cx, cy, near,
+                    np.stack(self.geo.signed_distance(cx, cy)), None)
+        return clean[0], clean[1]
+
+    def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
+        """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
+        ``near`` (N,) flags the robots that may be within range of a solid."""
+        clean = np.empty((2, len(sx), 8))
+        return self.update(clean, np.arange(len(sx)), sx, sy, sth, cx, cy, near,
+                           np.stack(self.geo.signed_distance(cx, cy)), u)
 
     @property
     def rays_cast(self) -> int:
         return sum(cast for cast, _ in self.ray_hits.values())
 
-    def _count(self, kind: str, frac: np.ndarray) -> None:
+    def _count(self, kind: str, cast: int, hit: int) -> None:
         c = self.ray_hits[kind]
-        c[0], c[1] = c[0] + len(frac), c[1] + int(np.count_nonzero(frac < 1.0))
+        c[0], c[1] = c[0] + cast, c[1] + hit
 
     def _shadow_grid(self, arena: Arena, cells: int = 128) -> None:
         """Where in the arena a lamp can be hidden at all: per cell of a grid and lamp, whether
@@ -186,19 +204,7 @@ class Sensors:
         for client, c in zip([self.client] + self.shadow_clients, counts):
             if c:   # the main world, then each lamp's own
                 frac = cast_rays(client, frm[lo:lo + c], to[lo:lo + c])
-                self._count("occlusion", frac)
-                hidden[order[lo:lo + c]] = frac < 1.0
+                hidden[order[lo:lo + c]] = blocked = frac < 1.0
+                self._count("occlusion", c, int(np.count_nonzero(blocked)))
                 lo += c
         return hidden
-
-    def quantize(self, prox, light, u: np.ndarray | None):
-        """Integer frames: proximity (N, 8) in 0..1023 and light (N, 8) in 0..525. ``u`` (N, 16)
-        are uniform [0, 1) draws for the multiplicative noise (first 8 proximity, then light)."""
-        noisy = self.noise and u is not None
-        return quantize(prox, light, u if noisy else np.zeros((0, 16)), noisy, self._noise_band,
-                        self._frame_max)
-
-    def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
-        """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
-        ``near`` (N,) flags the robots that may be within range of a solid."""
-        return self.quantize(*self.model(sx, sy, sth, cx, cy, near), u)

@@ -151,20 +151,17 @@ class World:
         u = self.sense_noise.next() if self.noise else None
         pr, every = self.pr, self._seen is None or self.mode == "dynamic"
         if self._seen is None:
-            self._seen, self._clean = np.empty((3, self.n)), (np.empty((self.n, 8)), np.empty((self.n, 8)))
+            self._seen, self._clean = np.empty((3, self.n)), np.empty((2, self.n, 8))
         rows, sx, sy, sth, near, cx, cy, stale = read_rows(
             self.x, self.y, self.th, self._seen, every, pr.sensor_xy_m, pr.sensor_heading_rad,
             self._clearance, self.sense_m, self._sd_at)
-        if rows.size:
-            if self.mode == "dynamic":
-                sx, sy, sth = self._dyn_sensor_poses()
-            if stale.size:   # the contacts did not compute them where these robots stand
-                g = rows[stale]
-                self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx[stale], cy[stale])
-                self._sd_at[g, 0], self._sd_at[g, 1] = cx[stale], cy[stale]
-            prox, light = self.sensors.model(sx, sy, sth, cx, cy, near, self._sd[:, rows])
-            self._clean[0][rows], self._clean[1][rows] = prox, light
-        return self.sensors.quantize(*self._clean, u)
+        if self.mode == "dynamic":
+            sx, sy, sth = self._dyn_sensor_poses()
+        if stale.size:   # the contacts did not compute them where these robots stand
+            g = rows[stale]
+            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx[stale], cy[stale])
+            self._sd_at[g, 0], self._sd_at[g, 1] = cx[stale], cy[stale]
+        return self.sensors.update(self._clean, rows, sx, sy, sth, cx, cy, near, self._sd, u)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
