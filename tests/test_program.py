@@ -255,8 +255,12 @@ def test_cursor_and_compiled_batch_agree():
     # sparse decisions too, so deep branches and long PROG2 chains are reached
     for t in range(150):
         d = rng.random((len(programs), 8)) < (0.5 if t % 2 else 0.15)
+        u = rng.random((len(programs), 2))
+        acting = states.copy()
         states, acts = batch.step(states, decision_mask(d))
         assert acts.tolist() == [c.next_action(row) for c, row in zip(cursors, d)]
+        assert np.array_equal(batch.act(acting, decision_mask(d), u), wheel_speeds_batch(acts, u))
+        assert np.array_equal(acting, states)
 
 
 def test_compiled_batch_empty_and_single():

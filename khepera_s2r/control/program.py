@@ -414,5 +414,24 @@ class CompiledBatch:
 
     def step(self, states: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Advance every program one terminal under its decision mask: (new states, action codes)."""
-        new = self.next_state[states, masks]
-        return new, self.state_action[new]
+        new = states.copy()
+        return new, _advance(new, masks, self.next_state, self.state_action)
+
+    def act(self, states: np.ndarray, masks: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``step`` with the states advanced in place, and the wheel speeds (N, 2) of the actions
+        reached (``wheel_speeds_batch``, uniforms u (N, 2) for RM), in one compiled call."""
+        return _act(states, masks, self.next_state, self.state_action, u, _SPEEDS, _RM, _C)
+
+
+@jit
+def _advance(states, masks, next_state, state_action):
+    codes = np.empty(states.shape[0], np.int64)
+    for k in range(states.shape[0]):
+        states[k] = next_state[states[k], masks[k]]
+        codes[k] = state_action[states[k]]
+    return codes
+
+
+@jit
+def _act(states, masks, next_state, state_action, u, speeds, rm, c):
+    return _wheel_speeds(_advance(states, masks, next_state, state_action), u, speeds, rm, c)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control.perceptron import Detectors
-from ..control.program import CompiledBatch, Program, wheel_speeds_batch
+from ..control.program import CompiledBatch, Program
 from ..seeding import CONTROL, NoiseBank, child
 from ..sim.arena import Arena
 from ..sim.world import World
@@ -82,8 +82,7 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
             dist[:, 0] = lamps.distances(world.x, world.y).min(axis=1)
     for t in range(life.steps):
         prox, light = world.read()
-        states, codes = batch.step(states, detectors.masks(prox, light))
-        speeds = wheel_speeds_batch(codes, moves.next())
+        speeds = batch.act(states, detectors.masks(prox, light), moves.next())
         world.drive(speeds[:, 0], speeds[:, 1])
         task.step(world.x, world.y, world.advance(life.period_s).collision)
         if rec:
