@@ -67,15 +67,20 @@ def test_arc_is_numpys_sinc_with_libms_sine_and_cosine():
     x, y, th = RNG.random(n), RNG.random(n), RNG.uniform(-4, 4, n)
     v, w = spread(n), spread(n)
     w[:20] = 0.0                                    # straight: sinc(0)
-    half = 0.5 * w * 0.1
+    pieces = np.ones(n, np.int64)
+    pieces[::7] = 2                                 # these move half the period in a piece
+    h = 0.1 / pieces
+    half = 0.5 * w * h
     z = np.pi * (half / np.pi)
-    sinc = np.array([math.sin(a) / a if a else 1.0 for a in z])
-    chord = v * 0.1 * sinc
+    chord = v * h * np.array([math.sin(a) / a if a else 1.0 for a in z])
     want_x = x + chord * np.array([math.cos(a) for a in th + half])
     want_th = th + 2 * half
-    rows, x0, y0, got_chord = K.arc_piece(x, y, th, v, w, 0.1, np.ones(n, np.int64), 0)
+    rows, x0, y0, got_chord = np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n)
+    assert K.arc_piece(x, y, th, v, w, 0.1, pieces, 0, rows, x0, y0, got_chord) == n
     assert np.array_equal(rows, np.arange(n)) and np.array_equal(got_chord, np.abs(chord))
     assert np.array_equal(x, want_x) and np.array_equal(th, want_th)
+    second = K.arc_piece(x, y, th, v, w, 0.1, pieces, 1, rows, x0, y0, got_chord)
+    assert np.array_equal(rows[:second], np.arange(n)[::7])   # only those have a second piece
 
 
 @pytest.mark.parametrize("angle", [0.0, 30.0])

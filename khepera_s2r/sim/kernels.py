@@ -206,28 +206,35 @@ def _positive(a):
 
 
 @jit
-def distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
-    """The two legs (K, M) whose hypotenuse is the distance from points (K,) to each solid:
-    a box's outside offsets along its axes, a circle's centre offset (``signed_distance``)."""
+def legs_into(px, py, m, box_c, box_h, box_cos, box_sin, aligned, circles, a, b):
+    """The two legs a, b (m, M) (in place) whose hypotenuse is the distance from the first m
+    points to each solid: a box's outside offsets along its axes, a circle's centre offset."""
     nb, nc = box_c.shape[0], circles.shape[0]
-    a, b = np.empty((px.shape[0], nb + nc)), np.empty((px.shape[0], nb + nc))
-    for k in range(px.shape[0]):
+    for k in range(m):
         for j in range(nb):
             qx, qy = _box_frame(px[k], py[k], box_c, box_cos, box_sin, aligned, j)
             a[k, j] = _positive(abs(qx) - box_h[j, 0])
             b[k, j] = _positive(abs(qy) - box_h[j, 1])
         for q in range(nc):
             a[k, nb + q], b[k, nb + q] = px[k] - circles[q, 0], py[k] - circles[q, 1]
+
+
+@jit
+def distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
+    """``legs_into`` for points (K,): the legs (K, M) (``signed_distance``)."""
+    m = box_c.shape[0] + circles.shape[0]
+    a, b = np.empty((px.shape[0], m)), np.empty((px.shape[0], m))
+    legs_into(px, py, px.shape[0], box_c, box_h, box_cos, box_sin, aligned, circles, a, b)
     return a, b
 
 
 @jit
-def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles):
-    """Signed distances and outward unit normals (K, M) from the hypotenuses of
-    ``distance_legs`` (numpy's ``hypot``): inside a box, the distance to its nearest side."""
+def finish_into(px, py, m, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, d, nx, ny):
+    """Signed distances and outward unit normals (m, M) (in place) of the first m points from
+    the hypotenuses of their legs (numpy's ``hypot``): inside a box, the distance to its
+    nearest side."""
     nb, nc = box_c.shape[0], circles.shape[0]
-    d, nx, ny = np.empty_like(hyp), np.empty_like(hyp), np.empty_like(hyp)
-    for k in range(px.shape[0]):
+    for k in range(m):
         for j in range(nb):
             qx, qy = _box_frame(px[k], py[k], box_c, box_cos, box_sin, aligned, j)
             ax, ay = abs(qx) - box_h[j, 0], abs(qy) - box_h[j, 1]
@@ -253,6 +260,14 @@ def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circle
                 ny[k, nb + q] = (py[k] - circles[q, 1]) / r
             else:            # at the centre: any direction
                 nx[k, nb + q], ny[k, nb + q] = 1.0, 0.0
+
+
+@jit
+def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles):
+    """``finish_into`` for points (K,): distances and normals (K, M) (``signed_distance``)."""
+    d, nx, ny = np.empty_like(hyp), np.empty_like(hyp), np.empty_like(hyp)
+    finish_into(px, py, px.shape[0], hyp, box_c, box_h, box_cos, box_sin, aligned, circles, d,
+                nx, ny)
     return d, nx, ny
 
 
@@ -482,22 +497,24 @@ def quantize(prox, light, u, noisy, band, top):
 # ---- motion and contacts ---------------------------------------------------------------------
 
 @jit
-def arc_piece(x, y, th, v, w, dt, pieces, i):
+def arc_piece(x, y, th, v, w, dt, pieces, i, rows, x0, y0, chord):
     """Move the robots with more than ``i`` pieces along one piece of their exact arc (in
-    place): returns their rows, where they were and the chords' lengths."""
-    rows = np.flatnonzero(pieces > i)
-    x0, y0, chord = np.empty(rows.size), np.empty(rows.size), np.empty(rows.size)
-    for a in range(rows.size):
-        j = rows[a]
+    place): their rows, where they were and the chords' lengths go to the first places of
+    rows, x0, y0 and chord; returns how many."""
+    m = 0
+    for j in range(x.shape[0]):
+        if pieces[j] <= i:
+            continue
         h = dt / pieces[j]
         half = 0.5 * w[j] * h
         z = np.pi * (half / np.pi)
         c = v[j] * h * (np.sin(z) / z if z != 0 else 1.0)   # numpy's sinc: smooth through w = 0
-        x0[a], y0[a], chord[a] = x[j], y[j], abs(c)
-        x[j] = x0[a] + c * np.cos(th[j] + half)
-        y[j] = y0[a] + c * np.sin(th[j] + half)
+        rows[m], x0[m], y0[m], chord[m] = j, x[j], y[j], abs(c)
+        x[j] = x0[m] + c * np.cos(th[j] + half)
+        y[j] = y0[m] + c * np.sin(th[j] + half)
         th[j] = th[j] + 2 * half
-    return rows, x0, y0, chord
+        m += 1
+    return m
 
 
 @jit
@@ -567,124 +584,144 @@ def command(left, right, speed_max, u, band, noisy, cmd, factor):
 
 
 @jit
-def velocities(cmd, factor, unit, wheel_base, dt, piece_m, travel, kinematic):
+def velocities(cmd, factor, unit, wheel_base, dt, piece_m, travel, kinematic, v, w, pieces):
     """The robots' speeds v and turn rates w (N,) under the held commands and, for the
-    kinematic mode, the wheels' travel over dt (in place) and the number of pieces (N,) no
-    longer than ``piece_m`` the move is cut into."""
-    n = cmd.shape[0]
-    v, w, pieces = np.empty(n), np.empty(n), np.ones(n, np.int64)
-    for k in range(n):
+    kinematic mode, the wheels' travel over dt and the number of pieces no longer than
+    ``piece_m`` the move is cut into (all in place); returns the most pieces."""
+    most = 1
+    for k in range(cmd.shape[0]):
         vl, vr = cmd[k, 0] * unit, cmd[k, 1] * unit
         v[k] = 0.5 * (vl + vr) * factor[k, 0]
         w[k] = (vr - vl) / wheel_base * factor[k, 1]
+        pieces[k] = 1
         if kinematic:
             for side in range(2):
                 travel[k, side] = travel[k, side] + cmd[k, side] * unit * dt
             pieces[k] = np.int64(max(1.0, np.ceil(abs(v[k]) * dt / piece_m)))
-    return v, w, pieces
+        most = max(most, pieces[k])
+    return most
 
+
+# The contacts of a move piece work in buffers of a world's own (``World._work``): the moved
+# robots (k, x0, y0, chord), those checked against the solids (check, px, py, their legs and
+# distances), those pushed (rows). Each kernel fills their first places and returns how many.
 
 @jit
 def piece_start(x, y, th, v, w, dt, pieces, i, clearance, sense_m, box_c, box_h, box_cos,
-                box_sin, aligned, circles):
+                box_sin, aligned, circles, k, x0, y0, chord, check, px, py, legs):
     """Piece i of the move (``arc_piece``), the moved robots' clearance lowered by their
-    chords (distance is 1-Lipschitz), and those that may now touch or see a solid: their rows,
-    positions and distance legs (``distance_legs``). Returns the moved rows and where they
-    were, then those."""
-    k, x0, y0, chord = arc_piece(x, y, th, v, w, dt, pieces, i)
-    near = np.zeros(k.size, np.bool_)
-    for a in range(k.size):
-        clearance[k[a]] = clearance[k[a]] - chord[a]
-        near[a] = clearance[k[a]] < sense_m
-    check = k[near]
-    px, py = x[check], y[check]
-    la, lb = distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles)
-    return k, x0, y0, check, px, py, la, lb
+    chords (distance is 1-Lipschitz), and those that may now touch or see a solid, with the
+    legs of their distances. Returns the counts of the moved and the checked."""
+    nk = arc_piece(x, y, th, v, w, dt, pieces, i, k, x0, y0, chord)
+    m = 0
+    for a in range(nk):
+        j = k[a]
+        clearance[j] = clearance[j] - chord[a]
+        if clearance[j] < sense_m:
+            check[m], px[m], py[m] = j, x[j], y[j]
+            m += 1
+    legs_into(px, py, m, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
+    return nk, m
 
 
 @jit
-def first_push(check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, radius_m,
-               eps_m, contact):
-    """Distances of the robots ``check`` at (px, py) from their hypotenuses; flags in
-    ``contact`` (OR) those within ``eps_m`` of a solid and pushes out (``push_out``) those that
-    penetrate one. Returns the distances and normals, the pushed rows and their new legs."""
-    d, nx, ny = distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles)
-    inside = np.zeros(check.size, np.bool_)
-    for a in range(check.size):
-        if d[a].min() - radius_m < eps_m:
+def _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs):
+    qx, qy = px[rows[:nr]], py[rows[:nr]]
+    legs_into(qx, qy, nr, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
+
+
+@jit
+def first_push(m, check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles,
+               radius_m, eps_m, contact, dist, rows, legs, x, y, sd_at, sd, clearance, nk, k,
+               x0, y0):
+    """The distances of the m checked robots from their hypotenuses; flags in ``contact`` (OR)
+    those within ``eps_m`` of a solid and pushes out (``push_out``) those that penetrate one.
+    Returns how many were pushed, with their new legs; when none was, the robots are settled
+    (``settle``) here."""
+    finish_into(px, py, m, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, dist[0],
+                dist[1], dist[2])
+    nr = 0
+    for a in range(m):
+        if dist[0, a, :].min() - radius_m < eps_m:
             contact[check[a]] = True
-        inside[a] = (d[a] < radius_m).any()
-    rows = push_out(np.flatnonzero(inside), d, nx, ny, px, py, radius_m)
-    la, lb = distance_legs(px[rows], py[rows], box_c, box_h, box_cos, box_sin, aligned, circles)
-    return d, nx, ny, rows, la, lb
-
-
-@jit
-def push_again(rows, px, py, hyp, d, nx, ny, box_c, box_h, box_cos, box_sin, aligned, circles,
-               radius_m, more):
-    """The pushed ``rows``' new distances (into d, nx, ny) from their hypotenuses; those still
-    inside a solid are pushed once more if ``more``. Returns the rows pushed and their legs."""
-    d2, nx2, ny2 = distance_finish(px[rows], py[rows], hyp, box_c, box_h, box_cos, box_sin,
-                                   aligned, circles)
-    for a in range(rows.size):
-        d[rows[a]], nx[rows[a]], ny[rows[a]] = d2[a], nx2[a], ny2[a]
-    rows = still_inside(rows, d, radius_m)
-    if more:
-        rows = push_out(rows, d, nx, ny, px, py, radius_m)
+        if (dist[0, a, :] < radius_m).any():
+            rows[nr] = a
+            nr += 1
+    nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m)
+    if nr == 0:
+        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
     else:
-        rows = rows[:0]
-    la, lb = distance_legs(px[rows], py[rows], box_c, box_h, box_cos, box_sin, aligned, circles)
-    return rows, la, lb
+        _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
+    return nr
 
 
 @jit
-def push_out(rows, d, nx, ny, x, y, radius_m):
-    """Push the robots ``rows`` out of the solids by their penetration along each normal (in
-    place); returns those the push moved (a push below rounding leaves a robot where it was,
-    and every further one would too)."""
+def push_again(nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box_sin, aligned, circles,
+               radius_m, more, legs):
+    """The new distances of the nr pushed robots from their hypotenuses; those still inside a
+    solid are pushed once more if ``more``. Returns how many were, with their new legs."""
+    qx, qy = px[rows[:nr]], py[rows[:nr]]
+    new = np.empty((3, nr, dist.shape[2]))
+    finish_into(qx, qy, nr, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, new[0],
+                new[1], new[2])
+    for a in range(nr):
+        dist[:, rows[a]] = new[:, a]
+    nr = still_inside(rows, nr, dist[0], radius_m)
+    nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if more else 0
+    _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
+    return nr
+
+
+@jit
+def push_out(rows, nr, d, nx, ny, x, y, radius_m):
+    """Push the robots rows[:nr] out of the solids by their penetration along each normal (in
+    place); keeps in rows, and counts, those the push moved (a push below rounding leaves a
+    robot where it was, and every further one would too)."""
     m = d.shape[1]
     px, py = np.empty(m), np.empty(m)
-    moved = np.zeros(rows.size, np.bool_)
-    for a in range(rows.size):
+    kept = 0
+    for a in range(nr):
         j = rows[a]
         for q in range(m):
             pen = radius_m - d[j, q]
             pen = pen if pen >= 0.0 else 0.0
             px[q], py[q] = pen * nx[j, q], pen * ny[j, q]
         nx_, ny_ = x[j] + _pairwise(px, 0, m), y[j] + _pairwise(py, 0, m)
-        moved[a] = nx_ != x[j] or ny_ != y[j]
+        if nx_ != x[j] or ny_ != y[j]:
+            rows[kept] = j
+            kept += 1
         x[j], y[j] = nx_, ny_
-    return rows[moved]
+    return kept
 
 
 @jit
-def still_inside(rows, d, radius_m):
-    """The ``rows`` whose distances d still penetrate a solid."""
-    keep = np.zeros(rows.size, np.bool_)
-    for a in range(rows.size):
-        for q in range(d.shape[1]):
-            keep[a] = keep[a] or d[rows[a], q] < radius_m
-    return rows[keep]
+def still_inside(rows, nr, d, radius_m):
+    """Keeps in rows, and counts, those of rows[:nr] whose distances d still penetrate a solid."""
+    kept = 0
+    for a in range(nr):
+        if (d[rows[a]] < radius_m).any():
+            rows[kept] = rows[a]
+            kept += 1
+    return kept
 
 
 @jit
-def settle(check, x, y, d, nx, ny, radius_m, eps_m, wx, wy, sd_at, sd, clearance, k, x0, y0):
-    """Write the robots ``check`` back: their positions (x, y), their distances and normals
-    kept for the next reading (``sd_at``, ``sd``), their clearance (a lower bound, 0 when
-    stuck). A robot stuck inside a solid is then put back where it was before the piece: at
-    (x0, y0) of its row in ``k``."""
-    stuck = np.zeros(wx.shape[0], np.bool_)
-    for a in range(check.size):
+def settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0):
+    """Write the m checked robots back: their positions, their distances and normals kept for
+    the next reading (``sd_at``, ``sd``), their clearance (a lower bound, 0 when stuck). A
+    robot stuck inside a solid is then put back where it was before the piece (x0, y0)."""
+    stuck = np.zeros(x.shape[0], np.bool_)
+    for a in range(m):
         j = check[a]
-        wx[j], wy[j] = x[a], y[a]
-        sd_at[j, 0], sd_at[j, 1] = x[a], y[a]
-        sd[0, j], sd[1, j], sd[2, j] = d[a], nx[a], ny[a]
-        c = d[a].min() - radius_m
+        x[j], y[j] = px[a], py[a]
+        sd_at[j, 0], sd_at[j, 1] = px[a], py[a]
+        sd[:, j] = dist[:, a]
+        c = dist[0, a, :].min() - radius_m
         stuck[j] = c < -eps_m
         clearance[j] = 0.0 if stuck[j] else (c if c >= 0.0 else 0.0)
-    for a in range(k.size):
+    for a in range(nk):
         if stuck[k[a]]:
-            wx[k[a]], wy[k[a]] = x0[a], y0[a]
+            x[k[a]], y[k[a]] = x0[a], y0[a]
 
 
 @jit

@@ -39,6 +39,16 @@ class Events:
     collision: np.ndarray   # (N,) bool: onset of contact this step
 
 
+class _Work:
+    """Buffers a move step fills (``kernels``: velocities, piece_start, first_push, ...)."""
+
+    def __init__(self, n: int, m: int):
+        self.v, self.w, self.pieces = np.empty(n), np.empty(n), np.ones(n, np.int64)
+        self.k, self.check, self.rows = (np.zeros(n, np.int64) for _ in range(3))
+        self.x0, self.y0, self.chord, self.px, self.py = (np.zeros(n) for _ in range(5))
+        self.legs, self.dist = np.zeros((2, n, m)), np.zeros((3, n, m))
+
+
 class World:
     def __init__(self, arena: Arena, n: int = 1, mode: str = "kinematic", noise: bool = True,
                  physics_hz: float = 100.0, profile: Profile | None = None):
@@ -62,6 +72,7 @@ class World:
         self.motor_band = np.array([pr.translation_noise, pr.rotation_noise])
         self.sense_m = self.reach_m - pr.radius_m   # a clearance below which sensors may see a solid
         self._seen = None   # poses of the last read, and its noise-free values
+        self._work = _Work(n, len(self.geo.box_c) + len(self.geo.circ))
         if mode == "dynamic":
             self._setup_dynamic()
         self.x = self.y = self.th = None
@@ -171,56 +182,58 @@ class World:
 
     def advance(self, dt: float) -> Events:
         """Let dt seconds pass with the held commands; returns this step's events."""
-        pr = self.pr
+        pr, w = self.pr, self._work
         kinematic = self.mode == "kinematic"   # the encoders count wheel turns
-        v, w, pieces = velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
-                                  0.5 * pr.radius_m, self.wheel_travel_m, kinematic)
+        most = velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
+                          0.5 * pr.radius_m, self.wheel_travel_m, kinematic, w.v, w.w, w.pieces)
         was = self.contact
         if kinematic:
-            self._move_kinematic(v, w, dt, pieces)
+            self._move_kinematic(dt, most)
         else:
-            self._advance_dynamic(v, w, dt)
+            self._advance_dynamic(w.v, w.w, dt)
         self.t_ns += int(round(dt * 1e9))
         self.events = Events(onsets(self.contact, was, self.collisions))
         return self.events
 
-    def _move_kinematic(self, v, w, dt, pieces) -> None:
+    def _move_kinematic(self, dt, pieces: int) -> None:
         """Move along the exact arc in pieces no longer than half the robot's radius, so no
         move jumps a solid; a piece that the push-out cannot make free is undone. Only robots
         whose clearance (a lower bound: it falls by each piece's chord) is below ``sense_m``
         are checked against the solids; their distances are kept for the next reading."""
+        w = self._work
         self.contact = np.zeros(self.n, bool)
-        for i in range(pieces.max()):
-            k, x0, y0, check, px, py, la, lb = piece_start(
-                self.x, self.y, self.th, v, w, dt, pieces, i, self._clearance, self.sense_m,
-                *self._solids)
-            if check.size:
-                self._push_free(check, px, py, la, lb, k, x0, y0)
+        for i in range(pieces):
+            nk, m = piece_start(self.x, self.y, self.th, w.v, w.w, dt, w.pieces, i,
+                                self._clearance, self.sense_m, *self._solids, w.k, w.x0, w.y0,
+                                w.chord, w.check, w.px, w.py, w.legs)
+            if m:
+                self._push_free(m, nk)
 
     # -- contacts ----------------------------------------------------------------------
     def _resolve(self) -> None:
         """Push every robot out of the solids it penetrates, recording contact first."""
-        check = np.arange(self.n)
+        w = self._work
         self.contact, self._clearance = np.zeros(self.n, bool), np.zeros(self.n)
-        px, py = self.x.copy(), self.y.copy()
-        la, lb = distance_legs(px, py, *self._solids)
-        empty = np.zeros(0, np.int64)
-        self._push_free(check, px, py, la, lb, empty, empty.astype(float), empty.astype(float))
+        w.check[:], w.px[:], w.py[:] = np.arange(self.n), self.x, self.y
+        w.legs[0], w.legs[1] = distance_legs(self.x, self.y, *self._solids)
+        self._push_free(self.n, 0)
 
-    def _push_free(self, check, px, py, la, lb, k, x0, y0, iterations: int = 3) -> None:
-        """Flag contact for the robots ``check`` at (px, py), with the legs of their distances
-        to the solids, push those that penetrate out along the normals (up to ``iterations``
-        times), and settle them (``kernels.settle``: those still stuck go back to (x0, y0))."""
-        r, geo = self.pr.radius_m, self._solids
-        d, nx, ny, rows, la, lb = first_push(check, px, py, np.hypot(la, lb), *geo, r,
-                                             CONTACT_EPS_M, self.contact)
-        for i in range(iterations):
-            if rows.size == 0:
-                break
-            rows, la, lb = push_again(rows, px, py, np.hypot(la, lb), d, nx, ny, *geo, r,
-                                      i < iterations - 1)
-        settle(check, px, py, d, nx, ny, r, CONTACT_EPS_M, self.x, self.y, self._sd_at, self._sd,
-               self._clearance, k, x0, y0)
+    def _push_free(self, m: int, nk: int, iterations: int = 3) -> None:
+        """Flag contact for the m robots checked (``_work``), push those that penetrate a solid
+        out along the normals (up to ``iterations`` times), and settle them (those still stuck
+        go back to where they were before the piece, for the nk moved)."""
+        r, w, geo = self.pr.radius_m, self._work, self._solids
+        settling = (self.x, self.y, self._sd_at, self._sd, self._clearance, nk, w.k, w.x0, w.y0)
+        pushed = first_push(m, w.check, w.px, w.py, np.hypot(w.legs[0, :m], w.legs[1, :m]), *geo,
+                            r, CONTACT_EPS_M, self.contact, w.dist, w.rows, w.legs, *settling)
+        if pushed:   # they may touch another solid now: their distances anew
+            for i in range(iterations):
+                pushed = push_again(pushed, w.rows, w.px, w.py,
+                                    np.hypot(w.legs[0, :pushed], w.legs[1, :pushed]), w.dist,
+                                    *geo, r, i < iterations - 1, w.legs)
+                if not pushed:
+                    break
+            settle(m, w.check, w.px, w.py, w.dist, r, CONTACT_EPS_M, *settling)
 
     # -- dynamic mode ---------------------------------------------------------------------------
     def _advance_dynamic(self, v, w, dt) -> None:
