@@ -35,18 +35,17 @@ def test_pairwise_sum_is_numpys(n):
 def test_light_sums_are_numpys_over_views():
     for m in (1, 2, 3, 6, 9):
         terms = np.abs(spread(40, 8, m + 2))[..., :m]   # a view, as the light model sums one
-        none = np.zeros(0, np.int64)
-        out = K.light_values(np.ascontiguousarray(terms), m, 0, 0.1, 500.0, 20.0, none, none,
-                             none, np.zeros(0, bool))
+        out = K.light_values(np.ascontiguousarray(terms), np.zeros((3, 0), np.int64),
+                             np.zeros(0, bool), m, 0, 0.1, 500.0, 20.0)
         e = 0.1 + terms.sum(axis=-1)
         assert np.array_equal(out, 500.0 - (500.0 - 20.0) * e / (1.0 + e))
 
 
 def test_hidden_lamps_are_put_out_before_the_sums():
     terms = np.abs(spread(5, 8, 3))
-    r, si, li = np.array([0, 2, 4]), np.array([1, 7, 0]), np.array([0, 1, 0])
-    out = K.light_values(terms.copy(), 2, 0, 0.1, 500.0, 20.0, r, si, li,
-                         np.array([True, False, True]))
+    lines = np.array([[0, 2, 4], [1, 7, 0], [0, 1, 0]])   # (robot, sensor, lamp) of each
+    out = K.light_values(terms.copy(), lines, np.array([True, False, True]), 2, 0, 0.1, 500.0,
+                         20.0)
     terms[0, 1, 0] = terms[4, 0, 0] = 0.0
     e = 0.1 + terms[..., :2].sum(axis=-1) + terms[..., 2:].sum(axis=-1)
     assert np.array_equal(out, 500.0 - (500.0 - 20.0) * e / (1.0 + e))

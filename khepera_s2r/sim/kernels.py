@@ -83,7 +83,7 @@ def _may_hit(x0, y0, dx, dy, cx, cy, d, nx, ny, range_m, margin, width_m, height
 
 
 @jit
-def ir_rays(sx, sy, sth, near, offsets, height_m, cull, cx, cy, sd, rows, range_m, margin,
+def ir_rays(sx, sy, sth, near, cx, cy, sd, rows, cull, offsets, height_m, range_m, margin,
             width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
     """The IR rays (K,) to cast, of sensors (N, 8) at (sx, sy) facing sth, each ray turned by
     its offset: the (robot, sensor, ray) of each and its ends (K, 3) at the sensors' height.
@@ -176,8 +176,8 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
 
 
 @jit
-def ir_and_cosines(near, cull, index, frac, range_m, curve_m, curve_value, weights, rows, clean,
-                   sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
+def ir_and_cosines(near, index, frac, rows, clean, sx, sy, sth, cull, range_m, curve_m,
+                   curve_value, weights, lamp_xy, point_xyz, point_z2, win_heading):
     """``ir_values`` of the robots ``rows`` into clean[0] (N, 8), and ``light_cosines``: the
     step's two models meet here. Returns the cosines, the squared distances and the number of
     rays that hit."""
@@ -323,10 +323,10 @@ def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circle
 
 
 @jit
-def terms_and_lamp_rays(angle, d2, half, core2, lamp_gain, point_gain, win_gain, sx, sy, cx, cy,
-                        lamp_xy, shadow, cell, use_grid):
-    """``light_terms``, then the (robot, sensor, lamp) triples (K,) of sensors a lamp shines
-    on, with the sensors' positions and the legs (K,) from each to its lamp; with
+def terms_and_lamp_rays(angle, d2, sx, sy, cx, cy, use_grid, half, core2, lamp_gain, point_gain,
+                        win_gain, lamp_xy, shadow, cell):
+    """``light_terms``, then the lines (3, K) (robot, sensor, lamp) of sensors a lamp shines
+    on, with the legs (4, K): each sensor's position and its offset to the lamp; with
     ``use_grid``, only from robots standing in a cell of ``shadow`` (gx, gy, L) where that lamp
     can be hidden (all, should one stand off the grid)."""
     terms = light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain)
@@ -345,24 +345,28 @@ def terms_and_lamp_rays(angle, d2, half, core2, lamp_gain, point_gain, win_gain,
                 if terms[k, s, j] > 0 and (not use_grid or shadow[int(ix[k]), int(iy[k]), j]):
                     r[m], si[m], li[m] = k, s, j
                     m += 1
-    r, si, li = r[:m], si[:m], li[:m]
-    fx, fy, dx, dy = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    lines, legs = np.empty((3, m), np.int64), np.empty((4, m))
     for i in range(m):
-        fx[i], fy[i] = sx[r[i], si[i]], sy[r[i], si[i]]
-        dx[i], dy[i] = lamp_xy[li[i], 0] - fx[i], lamp_xy[li[i], 1] - fy[i]
-    return terms, r, si, li, fx, fy, dx, dy
+        lines[0, i], lines[1, i], lines[2, i] = r[i], si[i], li[i]
+        fx, fy = sx[r[i], si[i]], sy[r[i], si[i]]
+        legs[0, i], legs[1, i] = fx, fy
+        legs[2, i], legs[3, i] = lamp_xy[li[i], 0] - fx, lamp_xy[li[i], 1] - fy
+    return terms, lines, legs
 
 
 @jit
-def occlusion_rays(r, li, fx, fy, dx, dy, dist, cx, cy, lamp_xy, lamp_r, width_m, height_m,
-                   height_ray_m, cull, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin,
-                   circles, skip):
-    """The occlusion rays to cast, from sensors (fx, fy) along the legs (dx, dy) of length
-    ``dist`` (numpy's hypot) to 1 mm short of the lamp post, grouped by the world each is cast
+def occlusion_rays(lines, legs, dist, cx, cy, cull, lamp_xy, lamp_r, width_m, height_m,
+                   height_ray_m, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles,
+                   skip):
+    """The occlusion rays to cast for the lines (3, K) from sensors (fx, fy) along the offsets
+    (dx, dy) (``legs``) of length ``dist`` (numpy's hypot) to 1 mm short of the lamp post,
+    grouped by the world each is cast
     in: the main one (a sensor outside the arena), then each lamp's own. With ``cull``, a ray
     that passes near no solid that can hide its lamp is not cast (from outside the arena, the
     line from the robot's centre to the lamp is tested). Returns the positions of the rays
     cast (K,) in the order of their ends (K, 3) and the count per world (1 + lamps,)."""
+    r, li = lines[0], lines[2]
+    fx, fy, dx, dy = legs[0], legs[1], legs[2], legs[3]
     k_n, l_n = r.shape[0], lamp_xy.shape[0]
     ex, ey, world = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
     counts = np.zeros(l_n + 1, np.int64)
@@ -440,14 +444,14 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
 
 
 @jit
-def light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden):
-    """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps
-    ``hidden`` (K,) behind a solid from sensor (r, si) are put out (in place): the ambient
+def light_values(terms, lines, hidden, n_lamps, n_points, ambient, dark, bright):
+    """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps of
+    the lines (3, K) (robot, sensor, lamp) ``hidden`` behind a solid are put out (in place): the ambient
     light plus the lamps', the point lights' and the windows' sums (each numpy's pairwise sum),
     through the sensor's response dark - (dark - bright) e / (1 + e)."""
     for i in range(hidden.shape[0]):
         if hidden[i]:
-            terms[r[i], si[i], li[i]] = 0.0
+            terms[lines[0, i], lines[1, i], lines[2, i]] = 0.0
     n, s_n, m = terms.shape
     out = np.empty((n, s_n))
     for k in range(n):
@@ -463,11 +467,11 @@ def light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hid
 
 
 @jit
-def light_frames(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden, rows, clean,
-                 u, noisy, band, top):
+def light_frames(terms, lines, hidden, rows, clean, u, noisy, n_lamps, n_points, ambient, dark,
+                 bright, band, top):
     """``light_values`` of the robots ``rows`` into clean[1] (N, 8), then every robot's frames
     from clean (``quantize``)."""
-    light = light_values(terms, n_lamps, n_points, ambient, dark, bright, r, si, li, hidden)
+    light = light_values(terms, lines, hidden, n_lamps, n_points, ambient, dark, bright)
     for a in range(rows.size):
         clean[1, rows[a]] = light[a]
     return quantize(clean[0], clean[1], u, noisy, band, top)

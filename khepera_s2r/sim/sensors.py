@@ -82,8 +82,8 @@ class Sensors:
         k = len(profile.prox_ray_weights)
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
         self.ray_weights = np.asarray(profile.prox_ray_weights, float)
-        self._none = (np.zeros(0, np.int64),) * 3 + (np.zeros(0, bool),)   # no lamp hidden
         self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
+        self._none = np.zeros((3, 0), np.int64), np.zeros(0, bool)   # no lamp hidden
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
@@ -95,6 +95,27 @@ class Sensors:
         self._frame_max = np.repeat([profile.prox_max, profile.light_max], 8).astype(float)
         self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # running [cast, hit], for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
+        self._constants()
+
+    def _constants(self) -> None:
+        """The kernels' arguments that stay as they are for the arena's life, in their order."""
+        pr, g = self.p, self.interior
+        self._ir = (self.ray_offsets, pr.prox_height_m, pr.prox_range_m, CULL_MARGIN_M,
+                    self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
+                    self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
+                    self.circ_reach2)
+        self._values = (pr.prox_range_m, pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
+                        self.lamp_xy, self.point_xyz, self.point_z2, self.win_heading)
+        self._gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
+                       self.point_gain, self.win_gain)
+        if self.shadow is not None:
+            self._grid = (self.lamp_xy, self.shadow, self.shadow_cell)
+            self._occlusion = (self.lamp_xy, self.lamp_r, self.inner[0], self.inner[1],
+                               pr.prox_height_m, CULL_MARGIN_ROUND_M, self._occlusion_margin(),
+                               g.box_c, g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
+        self._frames = (len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
+                        float(pr.light_dark), float(pr.light_bright), self._noise_band,
+                        self._frame_max)
 
     def close(self) -> None:
         for c in self.shadow_clients:
@@ -115,33 +136,20 @@ class Sensors:
         Light: the irradiance in lamp units is the ambient light, then the lamps (those hidden
         behind a solid put out), the point lights and the windows, each through the angular
         response of the sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
-        pr = self.p
-        index, frm, to = ir_rays(sx, sy, sth, near, self.ray_offsets, pr.prox_height_m, self.cull,
-                                 cx, cy, sd, rows, pr.prox_range_m, CULL_MARGIN_M,
-                                 self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
-                                 self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
-                                 self.circ_reach2)
+        index, frm, to = ir_rays(sx, sy, sth, near, cx, cy, sd, rows, self.cull, *self._ir)
         frac = cast_rays(self.client, frm, to) if len(frm) else self._no_rays
-        cosine, d2, hits = ir_and_cosines(near, self.cull, index, frac, pr.prox_range_m,
-                                          pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
-                                          rows, clean, sx, sy, sth, self.lamp_xy, self.point_xyz,
-                                          self.point_z2, self.win_heading)
+        cosine, d2, hits = ir_and_cosines(near, index, frac, rows, clean, sx, sy, sth, self.cull,
+                                          *self._values)
         self._count("IR", len(frac), hits)
-        angle = np.arccos(cosine)
-        gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
-                 self.point_gain, self.win_gain)
         if self.shadow is None:   # no lamp can be hidden
-            terms, hidden = light_terms(angle, d2, *gains), self._none
+            terms, lines, hidden = light_terms(np.arccos(cosine), d2, *self._gains), *self._none
         else:
-            terms, r, si, li, fx, fy, dx, dy = terms_and_lamp_rays(
-                angle, d2, *gains, sx, sy, cx, cy, self.lamp_xy, self.shadow, self.shadow_cell,
-                self.cull)
-            hidden = r, si, li, self._hidden(r, li, fx, fy, dx, dy, cx, cy)
+            terms, lines, legs = terms_and_lamp_rays(np.arccos(cosine), d2, sx, sy, cx, cy,
+                                                     self.cull, *self._gains, *self._grid)
+            hidden = self._hidden(lines, legs, cx, cy)
         noisy = self.noise and u is not None
-        return light_frames(terms, len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
-                            float(pr.light_dark), float(pr.light_bright), *hidden, rows, clean,
-                            u if noisy else self._no_noise, noisy, self._noise_band,
-                            self._frame_max)
+        return light_frames(terms, lines, hidden, rows, clean, u if noisy else self._no_noise,
+                            noisy, *self._frames)
 
     def model(self, sx, sy, sth, cx, cy, near):
         """Noise-free proximity and light values (N, 8) each, as floats (``update``)."""
@@ -183,23 +191,19 @@ class Sensors:
     def _occlusion_margin(self) -> float:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
-    def _hidden(self, r, li, fx, fy, dx, dy, cx, cy) -> np.ndarray:
-        """Which of the lines (K,) from a sensor at (fx, fy) of robot r to lamp li a solid
+    def _hidden(self, lines, legs, cx, cy) -> np.ndarray:
+        """Which of the lines (3, K) from a sensor to a lamp (``kernels.terms_and_lamp_rays``) a solid
         hides: a ray to the lamp post's surface, cast only if the robot stands where that lamp
         can be hidden at all and the ray passes near a solid that can hide it.
 
         A sensor outside the arena (only the perceptron training places robots there) can have
         a wall between it and a lamp: its rays go to the main world, and are cast where the
         line from the robot's centre to the lamp passes near an interior solid."""
-        hidden = np.zeros(len(r), bool)
-        if len(r) == 0:
+        hidden = np.zeros(lines.shape[1], bool)
+        if len(hidden) == 0:
             return hidden
-        g = self.interior
-        order, frm, to, counts = occlusion_rays(
-            r, li, fx, fy, dx, dy, np.hypot(dx, dy), cx, cy, self.lamp_xy, self.lamp_r,
-            self.inner[0], self.inner[1], self.p.prox_height_m, self.cull, CULL_MARGIN_ROUND_M,
-            self._occlusion_margin(), g.box_c, g.box_h, g.box_cos, g.box_sin, g.circ,
-            self.lamp_skip)
+        order, frm, to, counts = occlusion_rays(lines, legs, np.hypot(legs[2], legs[3]), cx, cy,
+                                                self.cull, *self._occlusion)
         lo = 0
         for client, c in zip([self.client] + self.shadow_clients, counts):
             if c:   # the main world, then each lamp's own
