@@ -36,7 +36,7 @@ def test_light_sums_are_numpys_over_views():
     for m in (1, 2, 3, 6, 9):
         terms = np.abs(spread(40, 8, m + 2))[..., :m]   # a view, as the light model sums one
         out = K.light_values(np.ascontiguousarray(terms), np.zeros((3, 0), np.int64),
-                             np.zeros(0, bool), m, 0, 0.1, 500.0, 20.0)
+                             np.zeros(0, np.int64), np.zeros(0), m, 0, 0.1, 500.0, 20.0)
         e = 0.1 + terms.sum(axis=-1)
         assert np.array_equal(out, 500.0 - (500.0 - 20.0) * e / (1.0 + e))
 
@@ -44,9 +44,9 @@ def test_light_sums_are_numpys_over_views():
 def test_hidden_lamps_are_put_out_before_the_sums():
     terms = np.abs(spread(5, 8, 3))
     lines = np.array([[0, 2, 4], [1, 7, 0], [0, 1, 0]])   # (robot, sensor, lamp) of each
-    out = K.light_values(terms.copy(), lines, np.array([True, False, True]), 2, 0, 0.1, 500.0,
-                         20.0)
-    terms[0, 1, 0] = terms[4, 0, 0] = 0.0
+    out = K.light_values(terms.copy(), lines, np.array([2, 0, 1]), np.array([0.3, 1.0, 1.0]),
+                         2, 0, 0.1, 500.0, 20.0)   # the rays of lines 2, 0, 1: the first hit
+    terms[4, 0, 0] = 0.0
     e = 0.1 + terms[..., :2].sum(axis=-1) + terms[..., 2:].sum(axis=-1)
     assert np.array_equal(out, 500.0 - (500.0 - 20.0) * e / (1.0 + e))
 

@@ -444,13 +444,15 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
 
 
 @jit
-def light_values(terms, lines, hidden, n_lamps, n_points, ambient, dark, bright):
-    """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps of
-    the lines (3, K) (robot, sensor, lamp) ``hidden`` behind a solid are put out (in place): the ambient
+def light_values(terms, lines, cast, frac, n_lamps, n_points, ambient, dark, bright):
+    """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps
+    hidden behind a solid are put out (in place): those of the lines (3, K) (robot, sensor,
+    lamp) ``cast`` whose ray hit (fraction ``frac`` below 1). Then the ambient
     light plus the lamps', the point lights' and the windows' sums (each numpy's pairwise sum),
     through the sensor's response dark - (dark - bright) e / (1 + e)."""
-    for i in range(hidden.shape[0]):
-        if hidden[i]:
+    for q in range(cast.shape[0]):
+        if frac[q] < 1.0:
+            i = cast[q]
             terms[lines[0, i], lines[1, i], lines[2, i]] = 0.0
     n, s_n, m = terms.shape
     out = np.empty((n, s_n))
@@ -467,11 +469,11 @@ def light_values(terms, lines, hidden, n_lamps, n_points, ambient, dark, bright)
 
 
 @jit
-def light_frames(terms, lines, hidden, rows, clean, u, noisy, n_lamps, n_points, ambient, dark,
-                 bright, band, top):
+def light_frames(terms, lines, cast, frac, rows, clean, u, noisy, n_lamps, n_points, ambient,
+                 dark, bright, band, top):
     """``light_values`` of the robots ``rows`` into clean[1] (N, 8), then every robot's frames
     from clean (``quantize``)."""
-    light = light_values(terms, lines, hidden, n_lamps, n_points, ambient, dark, bright)
+    light = light_values(terms, lines, cast, frac, n_lamps, n_points, ambient, dark, bright)
     for a in range(rows.size):
         clean[1, rows[a]] = light[a]
     return quantize(clean[0], clean[1], u, noisy, band, top)

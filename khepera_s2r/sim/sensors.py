@@ -30,15 +30,19 @@ CULL_MARGIN_ROUND_M = 3e-3
 
 def cast_rays(client: int, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
     """Hit fraction per ray (1.0 for a miss) against arena solids only: (K, 3) -> (K,)."""
-    out = np.ones(len(frm))
+    return np.array(fractions(client, frm, to), dtype=float)
+
+
+def fractions(client: int, frm: np.ndarray, to: np.ndarray) -> list[float]:
+    """``cast_rays`` as a list: how the step's few occlusion rays are gathered."""
+    out: list[float] = []
     for i in range(0, len(frm), MAX_RAYS):
         # numpy arrays go in directly: converting to lists first costs more than the casts
-        chunk = slice(i, i + MAX_RAYS)
-        res = pb.rayTestBatch(np.ascontiguousarray(frm[chunk]), np.ascontiguousarray(to[chunk]),
-                             collisionFilterMask=OBSTACLE_GROUP, physicsClientId=client)
-        if len(res) != len(out[chunk]):
-            raise RuntimeError(f"pybullet answered {len(res)} of {len(out[chunk])} rays")
-        out[chunk] = [r[2] if r[0] >= 0 else 1.0 for r in res]
+        a, b = np.ascontiguousarray(frm[i:i + MAX_RAYS]), np.ascontiguousarray(to[i:i + MAX_RAYS])
+        res = pb.rayTestBatch(a, b, collisionFilterMask=OBSTACLE_GROUP, physicsClientId=client)
+        if len(res) != len(a):
+            raise RuntimeError(f"pybullet answered {len(res)} of {len(a)} rays")
+        out += [r[2] if r[0] >= 0 else 1.0 for r in res]
     return out
 
 
@@ -83,7 +87,7 @@ class Sensors:
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
         self.ray_weights = np.asarray(profile.prox_ray_weights, float)
         self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
-        self._none = np.zeros((3, 0), np.int64), np.zeros(0, bool)   # no lamp hidden
+        self._none = np.zeros((3, 0), np.int64), np.zeros(0, np.int64), np.zeros(0)   # no lamp hidden
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
@@ -108,6 +112,7 @@ class Sensors:
                         self.lamp_xy, self.point_xyz, self.point_z2, self.win_heading)
         self._gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
                        self.point_gain, self.win_gain)
+        self._worlds = [self.client] + self.shadow_clients
         if self.shadow is not None:
             self._grid = (self.lamp_xy, self.shadow, self.shadow_cell)
             self._occlusion = (self.lamp_xy, self.lamp_r, self.inner[0], self.inner[1],
@@ -142,13 +147,13 @@ class Sensors:
                                           *self._values)
         self._count("IR", len(frac), hits)
         if self.shadow is None:   # no lamp can be hidden
-            terms, lines, hidden = light_terms(np.arccos(cosine), d2, *self._gains), *self._none
+            terms, lines, *hidden = light_terms(np.arccos(cosine), d2, *self._gains), *self._none
         else:
             terms, lines, legs = terms_and_lamp_rays(np.arccos(cosine), d2, sx, sy, cx, cy,
                                                      self.cull, *self._gains, *self._grid)
             hidden = self._hidden(lines, legs, cx, cy)
         noisy = self.noise and u is not None
-        return light_frames(terms, lines, hidden, rows, clean, u if noisy else self._no_noise,
+        return light_frames(terms, lines, *hidden, rows, clean, u if noisy else self._no_noise,
                             noisy, *self._frames)
 
     def model(self, sx, sy, sth, cx, cy, near):
@@ -191,24 +196,22 @@ class Sensors:
     def _occlusion_margin(self) -> float:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
-    def _hidden(self, lines, legs, cx, cy) -> np.ndarray:
-        """Which of the lines (3, K) from a sensor to a lamp (``kernels.terms_and_lamp_rays``) a solid
-        hides: a ray to the lamp post's surface, cast only if the robot stands where that lamp
+    def _hidden(self, lines, legs, cx, cy) -> tuple[np.ndarray, np.ndarray]:
+        """Which of the lines (3, K) from a sensor to a lamp (``kernels.terms_and_lamp_rays``) a
+        solid hides, as the lines cast and their rays' hit fractions (a hit hides the lamp): a ray to the lamp post's surface, cast only if the robot stands where that lamp
         can be hidden at all and the ray passes near a solid that can hide it.
 
         A sensor outside the arena (only the perceptron training places robots there) can have
         a wall between it and a lamp: its rays go to the main world, and are cast where the
         line from the robot's centre to the lamp passes near an interior solid."""
-        hidden = np.zeros(lines.shape[1], bool)
-        if len(hidden) == 0:
-            return hidden
+        if lines.shape[1] == 0:
+            return self._none[1:]
         order, frm, to, counts = occlusion_rays(lines, legs, np.hypot(legs[2], legs[3]), cx, cy,
                                                 self.cull, *self._occlusion)
-        lo = 0
-        for client, c in zip([self.client] + self.shadow_clients, counts):
+        lo, fracs = 0, []
+        for client, c in zip(self._worlds, counts):
             if c:   # the main world, then each lamp's own
-                frac = cast_rays(client, frm[lo:lo + c], to[lo:lo + c])
-                hidden[order[lo:lo + c]] = blocked = frac < 1.0
-                self._count("occlusion", c, int(np.count_nonzero(blocked)))
+                fracs += fractions(client, frm[lo:lo + c], to[lo:lo + c])
                 lo += c
-        return hidden
+        self._count("occlusion", len(fracs), len(fracs) - fracs.count(1.0))
+        return order, np.array(fracs, dtype=float)
