@@ -53,6 +53,7 @@ class LampTask:
         """``lamps_xy`` (L, 2) the lit lamps; ``index`` their numbers in the arena (events name them)."""
         self.lamps = np.asarray(lamps_xy, float).reshape(-1, 2)
         self.index = np.arange(len(self.lamps)) if index is None else np.asarray(index, int)
+        self._lx, self._ly = self.lamps[:, 0].copy(), self.lamps[:, 1].copy()
 
     @classmethod
     def for_arena(cls, arena) -> "LampTask":
@@ -62,7 +63,7 @@ class LampTask:
     def distances(self, x, y) -> np.ndarray:
         """(N, L) from robot centres to the lit lamps."""
         x, y = np.asarray(x, float), np.asarray(y, float)
-        return np.hypot(self.lamps[:, 0] - x[:, None], self.lamps[:, 1] - y[:, None])
+        return np.hypot(self._lx - x[:, None], self._ly - y[:, None])
 
     def reset(self, x, y) -> None:
         # a robot placed at a lamp has not reached it: that lamp counts once it has left

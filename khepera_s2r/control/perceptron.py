@@ -79,6 +79,10 @@ class Detectors:
     thresholds: np.ndarray     # (8,)
     meta: dict = field(default_factory=dict, compare=False)   # reference, training, calibration
 
+    def __post_init__(self):   # float arrays, as the compiled decisions take them
+        object.__setattr__(self, "weights", np.asarray(self.weights, float))
+        object.__setattr__(self, "thresholds", np.asarray(self.thresholds, float))
+
     def outputs(self, x: np.ndarray) -> np.ndarray:
         """o = w . x for inputs (N, 16) -> (N, 8), summed in the inputs' order, so that a batch
         of robots and a single robot get the same bits."""
@@ -92,8 +96,9 @@ class Detectors:
     def masks(self, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
         """Decisions packed as an 8-bit mask per robot (bit k = CONDITIONS[k]): ``decide`` in
         one compiled loop, the hot path of evolution."""
-        return _masks(np.atleast_2d(proximity), np.atleast_2d(light), _scale(), self.weights,
-                      np.asarray(self.thresholds, float))
+        if proximity.ndim != 2:
+            proximity, light = np.atleast_2d(proximity), np.atleast_2d(light)
+        return _masks(proximity, light, _scale(), self.weights, self.thresholds)
 
     def silenced(self, kind: str) -> "Detectors":
         """These detectors with the target (ITx) or obstacle (IOx) ones never firing: the

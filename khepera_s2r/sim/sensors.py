@@ -38,8 +38,9 @@ def fractions(client: int, frm: np.ndarray, to: np.ndarray) -> list[float]:
     out: list[float] = []
     for i in range(0, len(frm), MAX_RAYS):
         # numpy arrays go in directly: converting to lists first costs more than the casts
-        a, b = np.ascontiguousarray(frm[i:i + MAX_RAYS]), np.ascontiguousarray(to[i:i + MAX_RAYS])
-        res = pb.rayTestBatch(a, b, collisionFilterMask=OBSTACLE_GROUP, physicsClientId=client)
+        a, b = (frm, to) if len(frm) <= MAX_RAYS else (frm[i:i + MAX_RAYS], to[i:i + MAX_RAYS])
+        res = pb.rayTestBatch(np.ascontiguousarray(a), np.ascontiguousarray(b),
+                              collisionFilterMask=OBSTACLE_GROUP, physicsClientId=client)
         if len(res) != len(a):
             raise RuntimeError(f"pybullet answered {len(res)} of {len(a)} rays")
         out += [r[2] if r[0] >= 0 else 1.0 for r in res]
@@ -209,7 +210,7 @@ class Sensors:
         order, frm, to, counts = occlusion_rays(lines, legs, np.hypot(legs[2], legs[3]), cx, cy,
                                                 self.cull, *self._occlusion)
         lo, fracs = 0, []
-        for client, c in zip(self._worlds, counts):
+        for client, c in zip(self._worlds, counts.tolist()):
             if c:   # the main world, then each lamp's own
                 fracs += fractions(client, frm[lo:lo + c], to[lo:lo + c])
                 lo += c
