@@ -20,41 +20,30 @@ from ..compiled import jit
 
 
 @jit
-def sensor_poses(x, y, th, sensor_xy, sensor_heading):
-    """Positions and headings (N, 8) of the sensors of robots at (x, y) facing th (N,)."""
-    n, m = x.shape[0], sensor_xy.shape[0]
-    sx, sy, sth = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
-    for k in range(n):
-        c, s = np.cos(th[k]), np.sin(th[k])
-        for i in range(m):
-            ox, oy = sensor_xy[i, 0], sensor_xy[i, 1]
-            sx[k, i] = x[k] + c * ox - s * oy
-            sy[k, i] = y[k] + s * ox + c * oy
-            sth[k, i] = th[k] + sensor_heading[i]
-    return sx, sy, sth
-
-
-@jit
-def read_rows(x, y, th, seen, every, sensor_xy, sensor_heading, clearance, sense_m, sd_at):
-    """What a read must model: the robots that moved since the last read (all if ``every``),
-    whose poses are then noted in ``seen`` (3, N); their sensors' poses (K, 8), which of them
-    may see a solid (clearance below ``sense_m``), their centres, and the positions of the near
-    ones whose centre distances (kept at ``sd_at``) are stale."""
-    n = x.shape[0]
-    moved = np.zeros(n, np.bool_)
-    for k in range(n):
-        moved[k] = every or x[k] != seen[0, k] or y[k] != seen[1, k] or th[k] != seen[2, k]
+def read_rows(x, y, th, seen, every, sensor_xy, sensor_heading, clearance, sense_m, sd_at, rows,
+              spose, centre, near, stale):
+    """What a read must model, into the first places of its buffers: the robots that moved
+    since the last read (all if ``every``) in ``rows``, whose poses are then noted in ``seen``
+    (3, N); their sensors' positions and headings ``spose`` (3, K, 8), their centres (2, K),
+    which of them may see a solid (clearance below ``sense_m``), and the positions of the near
+    ones whose centre distances (kept at ``sd_at``) are stale. Returns K and how many are."""
+    m, n_stale = 0, 0
+    for k in range(x.shape[0]):
+        if every or x[k] != seen[0, k] or y[k] != seen[1, k] or th[k] != seen[2, k]:
+            rows[m], centre[0, m], centre[1, m] = k, x[k], y[k]
+            c, s = np.cos(th[k]), np.sin(th[k])
+            for i in range(sensor_xy.shape[0]):
+                ox, oy = sensor_xy[i, 0], sensor_xy[i, 1]
+                spose[0, m, i] = x[k] + c * ox - s * oy
+                spose[1, m, i] = y[k] + s * ox + c * oy
+                spose[2, m, i] = th[k] + sensor_heading[i]
+            near[m] = clearance[k] < sense_m
+            if near[m] and (sd_at[k, 0] != x[k] or sd_at[k, 1] != y[k]):
+                stale[n_stale] = m
+                n_stale += 1
+            m += 1
         seen[0, k], seen[1, k], seen[2, k] = x[k], y[k], th[k]
-    rows = np.flatnonzero(moved)
-    cx, cy = x[rows], y[rows]
-    sx, sy, sth = sensor_poses(cx, cy, th[rows], sensor_xy, sensor_heading)
-    near = np.empty(rows.size, np.bool_)
-    stale = np.zeros(rows.size, np.bool_)
-    for a in range(rows.size):
-        j = rows[a]
-        near[a] = clearance[j] < sense_m
-        stale[a] = near[a] and (sd_at[j, 0] != cx[a] or sd_at[j, 1] != cy[a])
-    return rows, sx, sy, sth, near, cx, cy, np.flatnonzero(stale)
+    return m, n_stale
 
 
 @jit

@@ -40,13 +40,16 @@ class Events:
 
 
 class _Work:
-    """Buffers a move step fills (``kernels``: velocities, piece_start, first_push, ...)."""
+    """Buffers a step fills (``kernels``: read_rows, velocities, piece_start, first_push, ...)."""
 
     def __init__(self, n: int, m: int):
         self.v, self.w, self.pieces = np.empty(n), np.empty(n), np.ones(n, np.int64)
         self.k, self.check, self.rows = (np.zeros(n, np.int64) for _ in range(3))
         self.x0, self.y0, self.chord, self.px, self.py = (np.zeros(n) for _ in range(5))
         self.legs, self.dist = np.zeros((2, n, m)), np.zeros((3, n, m))
+        # what a read models (``kernels.read_rows``)
+        self.moved, self.stale, self.near = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, bool)
+        self.spose, self.centre = np.zeros((3, n, 8)), np.zeros((2, n))
 
 
 class World:
@@ -163,12 +166,15 @@ class World:
         pr, every = self.pr, self._seen is None or self.mode == "dynamic"
         if self._seen is None:
             self._seen, self._clean = np.empty((3, self.n)), np.empty((2, self.n, 8))
-        rows, sx, sy, sth, near, cx, cy, stale = read_rows(
-            self.x, self.y, self.th, self._seen, every, pr.sensor_xy_m, pr.sensor_heading_rad,
-            self._clearance, self.sense_m, self._sd_at)
+        w = self._work
+        k, n_stale = read_rows(self.x, self.y, self.th, self._seen, every, pr.sensor_xy_m,
+                               pr.sensor_heading_rad, self._clearance, self.sense_m, self._sd_at,
+                               w.moved, w.spose, w.centre, w.near, w.stale)
+        rows, (sx, sy, sth), (cx, cy), near = w.moved[:k], w.spose[:, :k], w.centre[:, :k], w.near[:k]
         if self.mode == "dynamic":
             sx, sy, sth = self._dyn_sensor_poses()
-        if stale.size:   # the contacts did not compute them where these robots stand
+        if n_stale:   # the contacts did not compute them where these robots stand
+            stale = w.stale[:n_stale]
             g = rows[stale]
             self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx[stale], cy[stale])
             self._sd_at[g, 0], self._sd_at[g, 1] = cx[stale], cy[stale]
