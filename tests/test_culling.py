@@ -121,3 +121,32 @@ def test_evaluate_keeps_its_world_and_gives_the_same_lives():
     fresh = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
     for r in (second, fresh):
         assert np.array_equal(r.fitness, first.fitness) and np.array_equal(r.paths[5], first.paths[5])
+
+
+def test_a_ray_that_surely_crosses_a_post_hits_it():
+    """An occlusion ray is not cast when its segment surely crosses a post
+    (``kernels.segment_crosses``): Bullet's cast must hit every such segment, grazing ones
+    and those that start just outside the post included."""
+    from khepera_s2r.sim.arena import Arena, Lamp, build_bodies
+    from khepera_s2r.sim.bullet import pb
+    from khepera_s2r.sim.kernels import segment_crosses
+    from khepera_s2r.sim.sensors import SURE_MARGIN_M, cast_rays
+
+    arena = Arena("post", 1.0, 1.0, 0.02, lamps=(Lamp(0.5, 0.5),))
+    geo = arena.geometry()
+    client = pb.connect(pb.DIRECT)
+    build_bodies(arena, client, rows=[len(arena.walls())])   # the post alone
+    rng = np.random.default_rng(5)
+    n, r = 20_000, arena.lamps[0].radius_m
+    a = rng.uniform(-np.pi, np.pi, n)
+    start = 0.5 + (r + rng.uniform(0, 0.003, n))[:, None] * np.c_[np.cos(a), np.sin(a)]
+    aim = 0.5 + rng.uniform(-1.1 * r, 1.1 * r, (n, 2))      # through the post, or just past it
+    end = start + (aim - start) * rng.uniform(2, 20, n)[:, None]
+    z = np.full((n, 1), 0.012)
+    hit = cast_rays(client, np.c_[start, z], np.c_[end, z]) < 1.0
+    pb.disconnect(client)
+    skip = np.zeros(len(geo.box_c) + len(geo.circ), bool)
+    sure = np.array([segment_crosses(*s, *e, SURE_MARGIN_M, geo.circ, skip)
+                     for s, e in zip(start, end)])
+    assert sure.sum() > n // 2 and hit[sure].all()
+    assert not hit.all()    # and some of the others miss: the rule is not trivially true

@@ -302,6 +302,31 @@ def segment_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles
 
 
 @jit
+def segment_crosses(ax, ay, bx, by, margin, circles, skip):
+    """Whether the segment a->b surely crosses a circle (a cylinder, a lamp post) not flagged in
+    ``skip`` (M,), boxes first: it passes within the radius less ``margin`` of the centre and
+    both its ends lie beyond the radius plus ``margin``, so that a ray cast along it hits
+    whatever the cast's rounding (Bullet strays by under 1 mm across a cylinder, and only
+    outwards). Boxes are left to the ray: Bullet rounds their corners."""
+    nb = skip.shape[0] - circles.shape[0]
+    ex, ey = bx - ax, by - ay
+    ee = ex * ex + ey * ey
+    for q in range(circles.shape[0]):
+        if skip[nb + q]:
+            continue
+        wx, wy = circles[q, 0] - ax, circles[q, 1] - ay
+        vx, vy = circles[q, 0] - bx, circles[q, 1] - by
+        r_out, r_in = circles[q, 2] + margin, circles[q, 2] - margin
+        if r_in <= 0 or wx * wx + wy * wy <= r_out * r_out or vx * vx + vy * vy <= r_out * r_out:
+            continue
+        t = min(max((wx * ex + wy * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+        cx, cy = wx - t * ex, wy - t * ey
+        if cx * cx + cy * cy < r_in * r_in:
+            return True
+    return False
+
+
+@jit
 def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles, skip):
     """``segment_near`` for segments (K,), with ``skip`` (K, M)."""
     out = np.zeros(ax.shape[0], np.bool_)
@@ -345,36 +370,41 @@ def terms_and_lamp_rays(angle, d2, sx, sy, cx, cy, use_grid, half, core2, lamp_g
 
 @jit
 def occlusion_rays(lines, legs, dist, cx, cy, cull, lamp_xy, lamp_r, width_m, height_m,
-                   height_ray_m, ray_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles,
-                   skip):
-    """The occlusion rays to cast for the lines (3, K) from sensors (fx, fy) along the offsets
-    (dx, dy) (``legs``) of length ``dist`` (numpy's hypot) to 1 mm short of the lamp post,
-    grouped by the world each is cast
-    in: the main one (a sensor outside the arena), then each lamp's own. With ``cull``, a ray
-    that passes near no solid that can hide its lamp is not cast (from outside the arena, the
-    line from the robot's centre to the lamp is tested). Returns the positions of the rays
-    cast (K,) in the order of their ends (K, 3) and the count per world (1 + lamps,)."""
+                   height_ray_m, ray_margin, sure_margin, robot_margin, box_c, box_h, box_cos,
+                   box_sin, circles, skip):
+    """The occlusion rays for the lines (3, K) from sensors (fx, fy) along the offsets (dx, dy)
+    (``legs``) of length ``dist`` (numpy's hypot) to 1 mm short of the lamp post. Each line
+    goes to a group: 0, the lamp surely hidden (with ``cull``: the ray would surely cross a
+    post or cylinder that can hide it, ``segment_crosses``); then the rays to cast, in the main world (1,
+    a sensor outside the arena) or in the lamp's own (2 + its index). With ``cull``, a ray that
+    passes near no solid that can hide its lamp is in none (from outside the arena, the line
+    from the robot's centre to the lamp is tested). Returns the lines by group (K,), the rays'
+    ends (K, 3) in that order, and the count per group (2 + lamps,)."""
     r, li = lines[0], lines[2]
     fx, fy, dx, dy = legs[0], legs[1], legs[2], legs[3]
     k_n, l_n = r.shape[0], lamp_xy.shape[0]
-    ex, ey, world = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
-    counts = np.zeros(l_n + 1, np.int64)
+    ex, ey, group = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
+    counts = np.zeros(l_n + 2, np.int64)
     for i in range(k_n):
         a = dist[i] - lamp_r[li[i]] - 1e-3
         stop = (a if a >= 1e-4 else 1e-4) / (dist[i] if dist[i] >= 1e-9 else 1e-9)
         ex[i], ey[i] = fx[i] + dx[i] * stop, fy[i] + dy[i] * stop
         outside = fx[i] <= 0 or fy[i] <= 0 or fx[i] >= width_m or fy[i] >= height_m
-        keep = True
+        g = 1 if outside else li[i] + 2
         if cull and outside:
-            keep = segment_near(cx[r[i]], cy[r[i]], lamp_xy[li[i], 0], lamp_xy[li[i], 1],
-                                robot_margin, box_c, box_h, box_cos, box_sin, circles, skip[li[i]])
+            if not segment_near(cx[r[i]], cy[r[i]], lamp_xy[li[i], 0], lamp_xy[li[i], 1],
+                                robot_margin, box_c, box_h, box_cos, box_sin, circles, skip[li[i]]):
+                g = -1
         elif cull:
-            keep = segment_near(fx[i], fy[i], ex[i], ey[i], ray_margin, box_c, box_h, box_cos,
-                                box_sin, circles, skip[li[i]])
-        world[i] = (0 if outside else li[i] + 1) if keep else -1
-        if keep:
-            counts[world[i]] += 1
-    order = np.argsort(world, kind="mergesort")[k_n - counts.sum():]
+            if segment_crosses(fx[i], fy[i], ex[i], ey[i], sure_margin, circles, skip[li[i]]):
+                g = 0
+            elif not segment_near(fx[i], fy[i], ex[i], ey[i], ray_margin, box_c, box_h, box_cos,
+                                  box_sin, circles, skip[li[i]]):
+                g = -1
+        group[i] = g
+        if g >= 0:
+            counts[g] += 1
+    order = np.argsort(group, kind="mergesort")[k_n - counts.sum():]
     frm, to = np.empty((order.size, 3)), np.empty((order.size, 3))
     for q in range(order.size):
         i = order[q]

@@ -26,6 +26,10 @@ MAX_RAYS = 1024
 # an axis-aligned box, but stops up to about 1 mm short of a rotated box or a cylinder.
 CULL_MARGIN_M = 1e-4
 CULL_MARGIN_ROUND_M = 3e-3
+# An occlusion ray is not cast when it surely crosses a cylinder or a lamp post: within its radius
+# less this of the centre, both ends beyond the radius plus this (Bullet's casts stray by under
+# 1 mm across a cylinder, and only outwards: measured; boxes' corners it rounds).
+SURE_MARGIN_M = 1e-4
 
 
 def cast_rays(client: int, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
@@ -117,7 +121,8 @@ class Sensors:
         if self.shadow is not None:
             self._grid = (self.lamp_xy, self.shadow, self.shadow_cell)
             self._occlusion = (self.lamp_xy, self.lamp_r, self.inner[0], self.inner[1],
-                               pr.prox_height_m, CULL_MARGIN_ROUND_M, self._occlusion_margin(),
+                               pr.prox_height_m, CULL_MARGIN_ROUND_M, SURE_MARGIN_M,
+                               self._occlusion_margin(),
                                g.box_c, g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
         self._frames = (len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
                         float(pr.light_dark), float(pr.light_bright), self._noise_band,
@@ -209,10 +214,11 @@ class Sensors:
             return self._none[1:]
         order, frm, to, counts = occlusion_rays(lines, legs, np.hypot(legs[2], legs[3]), cx, cy,
                                                 self.cull, *self._occlusion)
-        lo, fracs = 0, []
-        for client, c in zip(self._worlds, counts.tolist()):
+        sure, *cast = counts.tolist()
+        lo, fracs = sure, [0.0] * sure   # those lamps are hidden: no ray needed
+        for client, c in zip(self._worlds, cast):
             if c:   # the main world, then each lamp's own
                 fracs += fractions(client, frm[lo:lo + c], to[lo:lo + c])
                 lo += c
-        self._count("occlusion", len(fracs), len(fracs) - fracs.count(1.0))
+        self._count("occlusion", len(fracs) - sure, len(fracs) - fracs.count(1.0) - sure)
         return order, np.array(fracs, dtype=float)
