@@ -681,10 +681,11 @@ def first_push(m, check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, c
 
 
 @jit
-def push_again(nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box_sin, aligned, circles,
-               radius_m, more, legs):
+def push_again(m, check, nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box_sin, aligned,
+               circles, radius_m, eps_m, more, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0):
     """The new distances of the nr pushed robots from their hypotenuses; those still inside a
-    solid are pushed once more if ``more``. Returns how many were, with their new legs."""
+    solid are pushed once more if ``more``. Returns how many were, with their new legs; when
+    none was, the m checked robots are settled (``settle``) here."""
     qx, qy = px[rows[:nr]], py[rows[:nr]]
     new = np.empty((3, nr, dist.shape[2]))
     finish_into(qx, qy, nr, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, new[0],
@@ -693,7 +694,10 @@ def push_again(nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box_sin, alig
         dist[:, rows[a]] = new[:, a]
     nr = still_inside(rows, nr, dist[0], radius_m)
     nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if more else 0
-    _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
+    if nr == 0:
+        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
+    else:
+        _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
     return nr
 
 

@@ -25,7 +25,7 @@ from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
 from .kernels import (command, distance_legs, first_push, onsets, piece_start, push_again,
-                      read_rows, settle, velocities)
+                      read_rows, velocities)
 from .sensors import Sensors
 from .urdf import urdf_path
 
@@ -232,14 +232,12 @@ class World:
         settling = (self.x, self.y, self._sd_at, self._sd, self._clearance, nk, w.k, w.x0, w.y0)
         pushed = first_push(m, w.check, w.px, w.py, np.hypot(w.legs[0, :m], w.legs[1, :m]), *geo,
                             r, CONTACT_EPS_M, self.contact, w.dist, w.rows, w.legs, *settling)
-        if pushed:   # they may touch another solid now: their distances anew
-            for i in range(iterations):
-                pushed = push_again(pushed, w.rows, w.px, w.py,
-                                    np.hypot(w.legs[0, :pushed], w.legs[1, :pushed]), w.dist,
-                                    *geo, r, i < iterations - 1, w.legs)
-                if not pushed:
-                    break
-            settle(m, w.check, w.px, w.py, w.dist, r, CONTACT_EPS_M, *settling)
+        for i in range(iterations):   # those pushed may touch another solid: distances anew
+            if not pushed:
+                break
+            pushed = push_again(m, w.check, pushed, w.rows, w.px, w.py,
+                                np.hypot(w.legs[0, :pushed], w.legs[1, :pushed]), w.dist, *geo,
+                                r, CONTACT_EPS_M, i < iterations - 1, w.legs, *settling)
 
     # -- dynamic mode ---------------------------------------------------------------------------
     def _advance_dynamic(self, v, w, dt) -> None:
