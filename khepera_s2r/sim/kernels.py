@@ -153,13 +153,17 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
     full = np.ones((n, 8, r_n))
     for i in range(index.shape[0]):
         full[index[i, 0], index[i, 1], index[i, 2]] = frac[i]
+    far = np.empty(r_n)   # what a ray that meets nothing adds (most of them)
+    for r in range(r_n):
+        far[r] = weights[r] * _interp(1.0 * range_m, curve_m, curve_value)
     for k in range(n):
         if cull and not near[k]:
             continue
         for s in range(8):
             acc = 0.0
             for r in range(r_n):
-                acc += weights[r] * _interp(full[k, s, r] * range_m, curve_m, curve_value)
+                f = full[k, s, r]
+                acc += far[r] if f == 1.0 else weights[r] * _interp(f * range_m, curve_m, curve_value)
             values[k, s] = acc
     return values
 
