@@ -197,25 +197,23 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
 # (label, function, caller or None): time spent in ``function`` (called from ``caller``), minus
 # the time of the rows NESTED inside it
 PROFILE_ROWS = [
-    ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "cast_rays"), ("sensors.py", "proximity")),
-    ("IR culling and sensor model", ("sensors.py", "proximity"), None),
-    ("light occlusion (its rays included)", ("sensors.py", "_occlude"), None),
-    ("light model", ("sensors.py", "light_values"), None),
-    ("noise, quantizing, unchanged readings", ("world.py", "read"), None),
-    ("contacts (push-out)", ("world.py", "_resolve"), ("world.py", "_move_kinematic")),
-    ("motion, lamp hits", ("world.py", "advance"), None),
-    ("motion, lamp hits", ("tasks.py", "step"), None),
+    ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "cast_rays"), ("sensors.py", "update")),
+    ("light occlusion (its rays included)", ("sensors.py", "_hidden"), None),
+    ("sensor models, noise, quantizing", ("sensors.py", "update"), None),
+    ("which robots moved (the read's rest)", ("world.py", "read"), None),
+    ("contacts (push-out)", ("world.py", "_push_free"), ("world.py", "_move_kinematic")),
+    ("motion", ("world.py", "advance"), None),
+    ("lamp hits", ("tasks.py", "step"), None),
     ("detectors (perceptrons)", ("perceptron.py", "masks"), None),
-    ("program stepping", ("program.py", "step"), None),
-    ("program stepping", ("program.py", "wheel_speeds_batch"), None),
+    ("program stepping", ("program.py", "act"), None),
     ("wheel commands", ("world.py", "drive"), None),
     ("set-up (world, compiling the programs)", ("world.py", "__init__"), None),
     ("set-up (world, compiling the programs)", ("program.py", "__init__"), None),
 ]
-NESTED = {"IR culling and sensor model": ["IR ray casts (PyBullet rayTestBatch)"],
-          "light model": ["light occlusion (its rays included)"],
-          "noise, quantizing, unchanged readings": ["IR culling and sensor model", "light model"],
-          "motion, lamp hits": ["contacts (push-out)"]}
+NESTED = {"sensor models, noise, quantizing": ["IR ray casts (PyBullet rayTestBatch)",
+                                               "light occlusion (its rays included)"],
+          "which robots moved (the read's rest)": ["sensor models, noise, quantizing"],
+          "motion": ["contacts (push-out)"]}
 
 
 def ray_counts(programs, det, arena, pose, steps, n) -> dict[str, tuple[int, int]]:
