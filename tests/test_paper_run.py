@@ -29,6 +29,8 @@ EXPECTED_CHAMPION_HELD_OUT_HITS = 10.05
 EXPECTED_LIGHT_SEEKER_HITS = 0.90
 EXPECTED_RANDOM_HITS = 0.33      # 100 random programs x 20 trials
 RANDOM_TOLERANCE = 0.10          # 2000 lives, most without a hit: a mean that moves little
+# README, Benchmark: rays a robot-step of the final population casts (batch of 100, 1000 steps)
+EXPECTED_IR_RAYS, EXPECTED_IR_HIT, EXPECTED_OCCLUSION_RAYS = 2.03, 0.97, 0.02
 
 
 def tolerance(per_trial) -> float:
@@ -66,3 +68,19 @@ def test_the_papers_evolution_end_to_end(tmp_path):
     assert abs(seeker["mean_hits"] - EXPECTED_LIGHT_SEEKER_HITS) <= tolerance(seeker["hits"])
     assert abs(rand["mean_hits"] - EXPECTED_RANDOM_HITS) <= RANDOM_TOLERANCE
     assert champ["mean_hits"] >= 5 * seeker["mean_hits"]        # "beats ... tenfold", loosely
+    # the README's ray counts of ``bench --programs .../checkpoint.json --profile``: counts, not
+    # timings, so they hold on any machine (within rounding of the README's two decimals)
+    from khepera_s2r.bench import load_programs, ray_counts
+    from khepera_s2r.control.perceptron import load_detectors
+    from khepera_s2r.evolve.loop import start_pose
+    from khepera_s2r.seeding import child
+    from khepera_s2r.sim.arena import load_arena
+
+    arena = load_arena("paper")
+    pose = start_pose(arena, child(np.random.SeedSequence(0), 1))   # bench's
+    rays = ray_counts(load_programs(tmp_path / "run" / "checkpoint.json"), load_detectors(), arena,
+                      pose, 1000, 100)
+    (ir, ir_hit), (occlusion, _) = rays["IR"], rays["occlusion"]
+    assert ir / 100_000 == pytest.approx(EXPECTED_IR_RAYS, abs=0.01)
+    assert ir_hit / ir == pytest.approx(EXPECTED_IR_HIT, abs=0.01)
+    assert occlusion / 100_000 == pytest.approx(EXPECTED_OCCLUSION_RAYS, abs=0.01)

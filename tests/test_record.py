@@ -110,7 +110,7 @@ def test_sigterm_stops_a_recording_and_keeps_its_frames(bot, tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
-        while bot.fake.commands < 20:   # the spin command and ten frames
+        while bot.fake.commands < 30:   # the link's opening, the spin command, a dozen frames
             assert time.monotonic() < deadline, "record never got going"
             time.sleep(0.02)
         assert bot.fake.speeds == (-SPIN_SPEED, SPIN_SPEED)

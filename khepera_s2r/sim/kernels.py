@@ -296,13 +296,19 @@ def segment_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circles
     for q in range(circles.shape[0]):
         if skip[nb + q]:
             continue
-        wx, wy = circles[q, 0] - ax, circles[q, 1] - ay
-        t = min(max((wx * ex + wy * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
-        cx, cy = wx - t * ex, wy - t * ey
         r = circles[q, 2] + margin
-        if cx * cx + cy * cy <= r * r:
+        if _approach2(ax, ay, ex, ey, ee, circles[q, 0], circles[q, 1]) <= r * r:
             return True
     return False
+
+
+@jit
+def _approach2(ax, ay, ex, ey, ee, px, py):
+    """The squared distance from (px, py) to the segment from a along e (ee = |e|^2)."""
+    wx, wy = px - ax, py - ay
+    t = min(max((wx * ex + wy * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
+    cx, cy = wx - t * ex, wy - t * ey
+    return cx * cx + cy * cy
 
 
 @jit
@@ -323,9 +329,7 @@ def segment_crosses(ax, ay, bx, by, margin, circles, skip):
         r_out, r_in = circles[q, 2] + margin, circles[q, 2] - margin
         if r_in <= 0 or wx * wx + wy * wy <= r_out * r_out or vx * vx + vy * vy <= r_out * r_out:
             continue
-        t = min(max((wx * ex + wy * ey) / (ee if ee > 0 else 1.0), 0.0), 1.0)
-        cx, cy = wx - t * ex, wy - t * ey
-        if cx * cx + cy * cy < r_in * r_in:
+        if _approach2(ax, ay, ex, ey, ee, circles[q, 0], circles[q, 1]) < r_in * r_in:
             return True
     return False
 
@@ -654,9 +658,15 @@ def piece_start(x, y, th, v, w, dt, pieces, i, clearance, sense_m, box_c, box_h,
 
 
 @jit
-def _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs):
-    qx, qy = px[rows[:nr]], py[rows[:nr]]
-    legs_into(qx, qy, nr, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
+def _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
+                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0):
+    """The legs of the nr robots just pushed, for their new distances; or, none pushed, the m
+    checked robots settled."""
+    if nr == 0:
+        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
+    else:
+        qx, qy = px[rows[:nr]], py[rows[:nr]]
+        legs_into(qx, qy, nr, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
 
 
 @jit
@@ -677,10 +687,8 @@ def first_push(m, check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, c
             rows[nr] = a
             nr += 1
     nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m)
-    if nr == 0:
-        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
-    else:
-        _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
+    _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
+                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0)
     return nr
 
 
@@ -698,10 +706,8 @@ def push_again(m, check, nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box
         dist[:, rows[a]] = new[:, a]
     nr = still_inside(rows, nr, dist[0], radius_m)
     nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if more else 0
-    if nr == 0:
-        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
-    else:
-        _pushed_legs(rows, nr, px, py, box_c, box_h, box_cos, box_sin, aligned, circles, legs)
+    _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
+                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0)
     return nr
 
 

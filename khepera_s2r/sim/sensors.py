@@ -5,8 +5,10 @@ Speed comes from casting only the rays that can hit: a proximity ray is cast onl
 within a hair of a solid (tested in 2-D: the walls by the ray's ends, other solids near the robot
 exactly), and an occlusion ray only for a sensor-lamp line that passes near an interior solid
 (the surrounding walls can never stand between two points inside the arena), in a world of its
-own that holds only the solids that can hide its lamp. Culling never changes a reading: a ray not
-cast is a ray that would have missed.
+own that holds only the solids that can hide its lamp, and not when it surely crosses a post.
+Culling never changes a reading: a ray not cast is a ray that would have missed, or one that would
+surely have hit a post. The kernels (``kernels``) do the arithmetic; this module strings them
+around PyBullet's casts and numpy's ``arccos`` and ``hypot``.
 """
 
 from __future__ import annotations
@@ -162,16 +164,10 @@ class Sensors:
         return light_frames(terms, lines, *hidden, rows, clean, u if noisy else self._no_noise,
                             noisy, *self._frames)
 
-    def model(self, sx, sy, sth, cx, cy, near):
-        """Noise-free proximity and light values (N, 8) each, as floats (``update``)."""
-        clean = np.empty((2, len(sx), 8))
-        self.update(clean, np.arange(len(sx)), sx, sy, sth, cx, cy, near,
-                    np.stack(self.geo.signed_distance(cx, cy)), None)
-        return clean[0], clean[1]
-
     def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
-        """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,);
-        ``near`` (N,) flags the robots that may be within range of a solid."""
+        """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,),
+        of which ``near`` (N,) flags those that may be within range of a solid: ``update`` for
+        sensors placed anywhere (no world's robots behind them)."""
         clean = np.empty((2, len(sx), 8))
         return self.update(clean, np.arange(len(sx)), sx, sy, sth, cx, cy, near,
                            np.stack(self.geo.signed_distance(cx, cy)), u)
@@ -204,8 +200,10 @@ class Sensors:
 
     def _hidden(self, lines, legs, cx, cy) -> tuple[np.ndarray, np.ndarray]:
         """Which of the lines (3, K) from a sensor to a lamp (``kernels.terms_and_lamp_rays``) a
-        solid hides, as the lines cast and their rays' hit fractions (a hit hides the lamp): a ray to the lamp post's surface, cast only if the robot stands where that lamp
-        can be hidden at all and the ray passes near a solid that can hide it.
+        solid hides, as the lines decided and their rays' hit fractions (a hit hides the lamp).
+        A ray goes to the lamp post's surface; it is cast only if the robot stands where that
+        lamp can be hidden at all and the ray passes near a solid that can hide it, and not when
+        it surely crosses a post (``kernels.segment_crosses``: that lamp is hidden, fraction 0).
 
         A sensor outside the arena (only the perceptron training places robots there) can have
         a wall between it and a lamp: its rays go to the main world, and are cast where the
