@@ -135,3 +135,21 @@ def test_wheel_speeds_are_the_numpy_formula():
     rand = (np.minimum(np.floor(u * (2 * _C + 1)), 2 * _C) - _C).astype(np.int64)
     assert np.array_equal(wheel_speeds_batch(codes, u),
                           np.where((codes == _RM)[:, None], rand, _SPEEDS[codes]))
+
+
+def test_lamp_hits_are_the_numpy_formula():
+    """The lamp task's hits (``tasks._lamp_events``) against the array formula they replaced:
+    a robot hits the first armed lamp within the hit radius, which re-arms beyond the re-arm one."""
+    from khepera_s2r.tasks import HIT_RADIUS_M, REARM_RADIUS_M, _lamp_events
+
+    armed, score = RNG.random((300, 3)) < 0.7, np.zeros(300, int)
+    want_armed, want_score, index = armed.copy(), score.copy(), np.array([4, 0, 2])
+    for _ in range(20):
+        dist = RNG.uniform(0.0, 0.3, (300, 3))
+        new = want_armed & (dist < HIT_RADIUS_M)
+        want_armed = (want_armed & ~new) | (dist > REARM_RADIUS_M)
+        want = np.where(new.any(axis=1), index[new.argmax(axis=1)], -1)
+        want_score += new.any(axis=1)
+        got = _lamp_events(dist, armed, score, index, HIT_RADIUS_M, REARM_RADIUS_M)
+        assert np.array_equal(got, want) and np.array_equal(armed, want_armed)
+        assert np.array_equal(score, want_score)

@@ -2,12 +2,17 @@
 on the overhead of a few hundred small calls rather than on arithmetic.
 
 Two kinds:
-- decisions (which rays can hit a solid): conservative 2-D tests whose rounding never matters;
+- decisions (which rays can hit a solid, or surely hit a post): conservative 2-D tests whose
+  rounding never matters;
 - values: the same IEEE operations, in the same order, as the numpy formulas they replaced, so
   the bits are the same (``tests/test_kernels.py``). They use no transcendental function but
   libm's sin and cos, which numpy 2 uses too (numpy 1.x on an AVX-512 processor has its own, so
   there the bits differ, as they differ between numpy versions anyway); numpy keeps ``arccos``
   and ``hypot``, whose SIMD versions differ from libm's.
+
+Each kernel does a whole stretch of a step between the calls that stay outside: PyBullet's ray
+casts and numpy's ``arccos`` and ``hypot``. A call costs one or two microseconds and every array it
+returns a little more, so the read and move kernels fill the world's buffers and return counts.
 
 Compiled on first use and cached beside this file (``khepera_s2r.compiled``), so only the first
 run after an install pays the compilation (seconds).
@@ -49,8 +54,9 @@ def read_rows(x, y, th, seen, every, sensor_xy, sensor_heading, clearance, sense
 @jit
 def _may_hit(x0, y0, dx, dy, cx, cy, d, nx, ny, range_m, margin, width_m, height_m, n_walls,
              n_boxes, near_box, near_circle, box_margin, circles, circle_reach2):
-    """Whether the ray from (x0, y0) along (dx, dy) of robot k can hit a solid: a conservative
-    2-D test (``ir_rays``)."""
+    """Whether the ray from (x0, y0) along (dx, dy) of the robot centred at (cx, cy), with
+    distances d and normals n (M,) to the solids, can hit one: a conservative 2-D test
+    (``ir_rays``)."""
     ex, ey = x0 + range_m * dx, y0 + range_m * dy
     if (min(x0, ex) <= margin or max(x0, ex) >= width_m - margin
             or min(y0, ey) <= margin or max(y0, ey) >= height_m - margin):
