@@ -22,7 +22,7 @@ from .control.perceptron import load_detectors
 from .control.program import Cursor, Program, ramped_half_and_half, wheel_speeds
 from .control.runner import Runner
 from .errors import InputError
-from .evolve.executors import evaluate_population, local_pool
+from .evolve.executors import evaluate_population, expected_costs, local_pool, parts
 from .evolve.fitness import Life, evaluate, kept_world
 from .evolve.loop import Settings, start_pose
 from .files import load_json
@@ -166,30 +166,43 @@ def _cpu_evaluate(*args) -> float:
     return time.process_time() - t0
 
 
+# Rounds of the pool row: on a shared (virtual) machine the same work takes 25 % more or less
+# from one second to the next (measured), and the best of a few alternating rounds is steadier
+POOL_ROUNDS = 5
+
+
 def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
-    """One process against a pool of workers on the same batch, alternately, twice each (the
-    best kept): steps per wall second, and CPU seconds (the workers' summed) per robot-step.
-    On a loaded machine the wall clock says how much of the cores the pool got; the CPU ratio
-    says what the split costs, and so the most the pool can give on free cores. The workers are
-    started, and have imported everything, before the clock starts."""
+    """One process against a pool of workers on the same batch, alternately, ``POOL_ROUNDS``
+    times each (the best kept): steps per wall second, and CPU seconds (the workers' summed) per
+    robot-step. The pool splits the robots as an evolution does (``executors.parts``): by each
+    one's rays in the previous evaluation (here the one process's first), and, for comparison,
+    interleaved. On a loaded machine the wall clock says how much of the cores the pool got;
+    the CPU ratio says what the split costs, and so the most the pool can give on free cores.
+    The workers are started, and have imported everything, before the clock starts."""
     progs, seeds = _batch(programs, n)
     poses = np.broadcast_to(np.asarray(pose, float), (n, 3))
     life = Life(arena, steps)
-    wall, cpu = [0.0, 0.0], [np.inf, np.inf]
+    wall, cpu = {"one": 0.0, "pool": 0.0, "interleaved": 0.0}, {"one": np.inf, "pool": np.inf}
+    splits = {"interleaved": parts(n, workers)}
     with local_pool(workers) as pool:
         for f in [pool.submit(time.sleep, 1.0) for _ in range(workers)]:   # every worker up ...
             f.result()
         evaluate_population(progs, det, Life(arena, 2), pose, seeds, pool, workers)   # ... and warm
-        for _ in range(2):
+        for _ in range(POOL_ROUNDS):
             w, c = time.perf_counter(), time.process_time()
-            evaluate(progs, det, life, poses, seeds)
-            wall[0], cpu[0] = max(wall[0], n * steps / (time.perf_counter() - w)), min(cpu[0], time.process_time() - c)
-            w = time.perf_counter()   # the split of evaluate_population, timed inside the workers
-            parts = [pool.submit(_cpu_evaluate, progs[i::workers], det, life, poses[i::workers], seeds[i::workers])
-                     for i in range(workers)]
-            used = sum(f.result() for f in parts)
-            wall[1], cpu[1] = max(wall[1], n * steps / (time.perf_counter() - w)), min(cpu[1], used)
-    return {"one": wall[0], "pool": wall[1], "cpu_ratio": cpu[1] / cpu[0]}
+            rays = evaluate(progs, det, life, poses, seeds).rays
+            wall["one"] = max(wall["one"], n * steps / (time.perf_counter() - w))
+            cpu["one"] = min(cpu["one"], time.process_time() - c)
+            splits.setdefault("pool", parts(n, workers, expected_costs(rays, steps)))
+            for name, split in splits.items():
+                w = time.perf_counter()   # evaluate_population's split, timed inside the workers
+                done = [pool.submit(_cpu_evaluate, [progs[i] for i in p], det, life, poses[p],
+                                    [seeds[i] for i in p]) for p in split]
+                used = sum(f.result() for f in done)
+                wall[name] = max(wall[name], n * steps / (time.perf_counter() - w))
+                if name == "pool":
+                    cpu["pool"] = min(cpu["pool"], used)
+    return {**wall, "cpu_ratio": cpu["pool"] / cpu["one"]}
 
 
 # ---- where the time goes ------------------------------------------------------------------------
@@ -198,11 +211,10 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
 # the time of the rows NESTED inside it
 PROFILE_ROWS = [
     ("IR ray casts (PyBullet rayTestBatch)", ("sensors.py", "cast_rays"), ("sensors.py", "update")),
-    ("light occlusion (its rays included)", ("sensors.py", "_hidden"), None),
+    ("light occlusion rays (PyBullet rayTestBatch)", ("sensors.py", "_hidden"), None),
     ("sensor models, noise, quantizing", ("sensors.py", "update"), None),
     ("which robots moved (the read's rest)", ("world.py", "read"), None),
-    ("contacts (push-out)", ("world.py", "_push_free"), ("world.py", "_move_kinematic")),
-    ("motion", ("world.py", "advance"), None),
+    ("motion and contacts (one compiled call)", ("world.py", "advance"), None),
     ("lamp hits", ("tasks.py", "step"), None),
     ("detectors (perceptrons)", ("perceptron.py", "masks"), None),
     ("program stepping", ("program.py", "act"), None),
@@ -211,9 +223,8 @@ PROFILE_ROWS = [
     ("set-up (world, compiling the programs)", ("program.py", "__init__"), None),
 ]
 NESTED = {"sensor models, noise, quantizing": ["IR ray casts (PyBullet rayTestBatch)",
-                                               "light occlusion (its rays included)"],
-          "which robots moved (the read's rest)": ["sensor models, noise, quantizing"],
-          "motion": ["contacts (push-out)"]}
+                                               "light occlusion rays (PyBullet rayTestBatch)"],
+          "which robots moved (the read's rest)": ["sensor models, noise, quantizing"]}
 
 
 def ray_counts(programs, det, arena, pose, steps, n) -> dict[str, tuple[int, int]]:
@@ -293,6 +304,8 @@ def run_benchmark(args) -> dict:
         pool = _pool(programs, det, arena, pose, steps, ref, args.workers)
         print(f"  pool, batch of {ref}, wall clock: one process {pool['one']:,.0f}, {args.workers} workers "
               f"{pool['pool']:,.0f} steps/s: {pool['pool'] / pool['one']:.2f}x one")
+        print(f"    split by the robots' rays in the previous evaluation; interleaved "
+              f"{pool['interleaved']:,.0f} steps/s: {pool['interleaved'] / pool['one']:.2f}x one")
         print(f"    the workers' CPU per robot-step: {pool['cpu_ratio']:.2f}x one process's, so at most "
               f"{args.workers / pool['cpu_ratio']:.2f}x one on {args.workers} free cores")
         out["pool"] = pool

@@ -2,7 +2,7 @@
 apart from its physics): per step a task looks at where N robots are and whether they touched a
 solid, counts what it rewards and gives the fitness (lower is better). The batched evaluator, the
 single simulated robot and a tracked real run use the same objects. No simulator: numpy, and
-one compiled loop for the hits.
+compiled loops for the distances and the hits.
 
 - ``LampTask`` (``lamps``, the paper's): find the lamps. A hit is the robot's centre entering
   ``HIT_RADIUS_M`` of a lit lamp; that lamp counts again once the robot has been ``REARM_RADIUS_M``
@@ -24,20 +24,30 @@ CELL_M = 0.10           # the avoid task's grid
 
 
 @jit
-def _lamp_events(dist, armed, score, index, hit_m, rearm_m):
-    """Hits from the distances (N, L) to the lamps: a robot hits the first armed lamp it is
-    within ``hit_m`` of (counted in ``score``), which stays disarmed until it is farther than
-    ``rearm_m`` (``armed`` updated in place)."""
-    event = np.full(dist.shape[0], -1)
-    for k in range(dist.shape[0]):
-        for j in range(dist.shape[1]):
-            new = armed[k, j] and dist[k, j] < hit_m
+def _distances(x, y, lx, ly):
+    """(N, L) from robot centres (N,) to lamps (L,)."""
+    out = np.empty((x.shape[0], lx.shape[0]))
+    for k in range(x.shape[0]):
+        for j in range(lx.shape[0]):
+            out[k, j] = np.hypot(lx[j] - x[k], ly[j] - y[k])
+    return out
+
+
+@jit
+def _lamp_events(x, y, lx, ly, armed, score, index, hit_m, rearm_m, event):
+    """Hits of robots at (x, y) (N,) on the lamps at (lx, ly) (L,): a robot hits the first armed
+    lamp it is within ``hit_m`` of (counted in ``score``; its number in ``event``, else -1),
+    which stays disarmed until the robot is farther than ``rearm_m`` (``armed`` in place)."""
+    for k in range(x.shape[0]):
+        event[k] = -1
+        for j in range(lx.shape[0]):
+            d = np.hypot(lx[j] - x[k], ly[j] - y[k])
+            new = armed[k, j] and d < hit_m
             if new and event[k] < 0:
                 event[k] = index[j]
-            armed[k, j] = (armed[k, j] and not new) or dist[k, j] > rearm_m
+            armed[k, j] = (armed[k, j] and not new) or d > rearm_m
         if event[k] >= 0:
             score[k] += 1
-    return event
 
 
 def lamp_fitness(collisions, hits, steps: int):
@@ -62,8 +72,7 @@ class LampTask:
 
     def distances(self, x, y) -> np.ndarray:
         """(N, L) from robot centres to the lit lamps."""
-        x, y = np.asarray(x, float), np.asarray(y, float)
-        return np.hypot(self._lx - x[:, None], self._ly - y[:, None])
+        return _distances(np.asarray(x, float).ravel(), np.asarray(y, float).ravel(), self._lx, self._ly)
 
     def reset(self, x, y) -> None:
         # a robot placed at a lamp has not reached it: that lamp counts once it has left
@@ -74,8 +83,10 @@ class LampTask:
         """This step's event per robot: the number of the lamp hit, or -1."""
         if len(self.lamps) == 0:
             return np.full(len(self.armed), -1)
-        return _lamp_events(self.distances(x, y), self.armed, self.score, self.index,
-                            HIT_RADIUS_M, REARM_RADIUS_M)
+        event = np.empty(len(self.armed), np.int64)
+        _lamp_events(x, y, self._lx, self._ly, self.armed, self.score, self.index, HIT_RADIUS_M,
+                     REARM_RADIUS_M, event)
+        return event
 
     def fitness(self, collisions, steps: int) -> np.ndarray:
         return lamp_fitness(collisions, self.score, steps)

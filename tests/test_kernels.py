@@ -1,6 +1,8 @@
 """The compiled kernels give numpy's bits: each value kernel against the numpy formula it replaced,
 on awkward inputs (signed zeros, ties, values at the curve's knots, long runs)."""
 
+import ctypes
+import ctypes.util
 import math
 
 import numpy as np
@@ -82,8 +84,19 @@ def test_arc_is_numpys_sinc_with_libms_sine_and_cosine():
     assert np.array_equal(rows[:second], np.arange(n)[::7])   # only those have a second piece
 
 
+# The C library's hypot, as the kernels call it (numpy's may be a SIMD one of its own; Python's
+# math.hypot is CPython's own, and differs in about 0.1 % of values)
+_LIBM = ctypes.CDLL(ctypes.util.find_library("m"))
+_LIBM.hypot.restype, _LIBM.hypot.argtypes = ctypes.c_double, (ctypes.c_double, ctypes.c_double)
+HYPOT = np.frompyfunc(_LIBM.hypot, 2, 1)
+
+
+def hypot(a, b):
+    return HYPOT(a, b).astype(float)
+
+
 @pytest.mark.parametrize("angle", [0.0, 30.0])
-def test_signed_distances_are_the_numpy_formulas(angle):
+def test_signed_distances_are_the_numpy_formulas_with_libms_hypot(angle):
     arena = load_arena("paper")
     boxes = list(arena.walls()) + [Box(0.5, 0.5, 0.2, 0.1, angle), Box(0.2, 0.7, 0.1, 0.3, 0.0)]
     geo = Geometry(boxes, [(0.8, 0.3, 0.05), (0.3, 0.2, 0.015)], [-1])
@@ -96,9 +109,9 @@ def test_signed_distances_are_the_numpy_formulas(angle):
     if not geo.aligned:
         qx, qy = qx * geo.box_cos + qy * geo.box_sin, qy * geo.box_cos - qx * geo.box_sin
     ax, ay = np.abs(qx) - geo.box_h[:, 0], np.abs(qy) - geo.box_h[:, 1]
-    out = np.hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
+    out = hypot(np.maximum(ax, 0.0), np.maximum(ay, 0.0))
     assert np.array_equal(d[:, :nb], np.where(out == 0.0, np.maximum(ax, ay), out))
-    r = np.hypot(px[:, None] - geo.circ[:, 0], py[:, None] - geo.circ[:, 1])
+    r = hypot(px[:, None] - geo.circ[:, 0], py[:, None] - geo.circ[:, 1])
     assert np.array_equal(d[:, nb:], r - geo.circ[:, 2])
     safe = np.where(r > 0, r, 1.0)
     assert np.array_equal(nx[:, nb:], np.where(r > 0, (px[:, None] - geo.circ[:, 0]) / safe, 1.0))
@@ -111,10 +124,11 @@ def test_quantizing_is_the_numpy_formula():
     u = RNG.random((300, 16))
     band = np.repeat([PR.prox_noise, PR.light_noise], 8)
     top = np.repeat([PR.prox_max, PR.light_max], 8).astype(float)
-    qp, ql = K.quantize(prox, light, u, True, band, top)
+    out = np.empty((2, 300, 8), np.int64)
+    K.quantize(prox, light, u, True, band, top, out)
     noisy = np.concatenate([prox, light], axis=1) * (1.0 + band * (2.0 * u - 1.0))
     want = np.minimum(np.maximum(np.rint(noisy), 0), top).astype(np.int64)
-    assert np.array_equal(np.concatenate([qp, ql], axis=1), want)
+    assert np.array_equal(np.concatenate([out[0], out[1]], axis=1), want)
 
 
 def test_detector_outputs_and_masks_are_the_running_sum():
@@ -139,17 +153,23 @@ def test_wheel_speeds_are_the_numpy_formula():
 
 def test_lamp_hits_are_the_numpy_formula():
     """The lamp task's hits (``tasks._lamp_events``) against the array formula they replaced:
-    a robot hits the first armed lamp within the hit radius, which re-arms beyond the re-arm one."""
-    from khepera_s2r.tasks import HIT_RADIUS_M, REARM_RADIUS_M, _lamp_events
+    a robot hits the first armed lamp within the hit radius, which re-arms beyond the re-arm one;
+    the distances are libm's hypot (``tasks._distances``)."""
+    from khepera_s2r.tasks import HIT_RADIUS_M, REARM_RADIUS_M, _distances, _lamp_events
 
     armed, score = RNG.random((300, 3)) < 0.7, np.zeros(300, int)
     want_armed, want_score, index = armed.copy(), score.copy(), np.array([4, 0, 2])
+    lx, ly = np.array([0.2, 0.5, 0.8]), np.array([0.8, 0.5, 0.2])
+    event = np.empty(300, np.int64)
     for _ in range(20):
-        dist = RNG.uniform(0.0, 0.3, (300, 3))
+        x, y = RNG.uniform(0.0, 1.0, 300), RNG.uniform(0.0, 1.0, 300)
+        x[:100], y[:100] = lx[1] + RNG.uniform(-0.25, 0.25, 100), 0.5   # near the middle lamp
+        dist = hypot(lx - x[:, None], ly - y[:, None])
+        assert np.array_equal(_distances(x, y, lx, ly), dist)
         new = want_armed & (dist < HIT_RADIUS_M)
         want_armed = (want_armed & ~new) | (dist > REARM_RADIUS_M)
         want = np.where(new.any(axis=1), index[new.argmax(axis=1)], -1)
         want_score += new.any(axis=1)
-        got = _lamp_events(dist, armed, score, index, HIT_RADIUS_M, REARM_RADIUS_M)
-        assert np.array_equal(got, want) and np.array_equal(armed, want_armed)
+        _lamp_events(x, y, lx, ly, armed, score, index, HIT_RADIUS_M, REARM_RADIUS_M, event)
+        assert np.array_equal(event, want) and np.array_equal(armed, want_armed)
         assert np.array_equal(score, want_score)

@@ -59,8 +59,7 @@ def _outputs(x, weights):
 
 
 @jit
-def _masks(proximity, light, scale, weights, thresholds):
-    out = np.empty(proximity.shape[0], np.uint8)
+def _masks(proximity, light, scale, weights, thresholds, out):
     x = np.empty(16)
     for k in range(proximity.shape[0]):
         for i in range(8):
@@ -70,7 +69,6 @@ def _masks(proximity, light, scale, weights, thresholds):
             if _dot(x, weights, j) > thresholds[j]:
                 mask |= 1 << j
         out[k] = mask
-    return out
 
 
 @dataclass(frozen=True)
@@ -98,7 +96,9 @@ class Detectors:
         one compiled loop, the hot path of evolution."""
         if proximity.ndim != 2:
             proximity, light = np.atleast_2d(proximity), np.atleast_2d(light)
-        return _masks(proximity, light, _scale(), self.weights, self.thresholds)
+        out = np.empty(len(proximity), np.uint8)
+        _masks(proximity, light, _scale(), self.weights, self.thresholds, out)
+        return out
 
     def silenced(self, kind: str) -> "Detectors":
         """These detectors with the target (ITx) or obstacle (IOx) ones never firing: the

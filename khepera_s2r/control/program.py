@@ -74,14 +74,19 @@ def wheel_speeds_batch(action_codes: np.ndarray, u: np.ndarray) -> np.ndarray:
 
 
 @jit
+def _speed(code, u, speeds, rm, c, side):
+    """One wheel's speed for an action code: the table's, or for RM uniform in -c..c from u."""
+    if code == rm:
+        return np.int64(min(np.floor(u * (2 * c + 1)), 2 * c) - c)
+    return speeds[code, side]
+
+
+@jit
 def _wheel_speeds(codes, u, speeds, rm, c):
     out = np.empty((codes.shape[0], 2), np.int64)
     for k in range(codes.shape[0]):
         for side in range(2):
-            if codes[k] == rm:
-                out[k, side] = np.int64(min(np.floor(u[k, side] * (2 * c + 1)), 2 * c) - c)
-            else:
-                out[k, side] = speeds[codes[k], side]
+            out[k, side] = _speed(codes[k], u[k, side], speeds, rm, c, side)
     return out
 
 
@@ -420,7 +425,9 @@ class CompiledBatch:
     def act(self, states: np.ndarray, masks: np.ndarray, u: np.ndarray) -> np.ndarray:
         """``step`` with the states advanced in place, and the wheel speeds (N, 2) of the actions
         reached (``wheel_speeds_batch``, uniforms u (N, 2) for RM), in one compiled call."""
-        return _act(states, masks, self.next_state, self.state_action, u, _SPEEDS, _RM, _C)
+        out = np.empty((len(states), 2), np.int64)
+        _act(states, masks, self.next_state, self.state_action, u, _SPEEDS, _RM, _C, out)
+        return out
 
 
 @jit
@@ -433,5 +440,8 @@ def _advance(states, masks, next_state, state_action):
 
 
 @jit
-def _act(states, masks, next_state, state_action, u, speeds, rm, c):
-    return _wheel_speeds(_advance(states, masks, next_state, state_action), u, speeds, rm, c)
+def _act(states, masks, next_state, state_action, u, speeds, rm, c, out):
+    for k in range(states.shape[0]):
+        states[k] = next_state[states[k], masks[k]]
+        for side in range(2):
+            out[k, side] = _speed(state_action[states[k]], u[k, side], speeds, rm, c, side)

@@ -16,30 +16,56 @@ from ..errors import LinkError, SetupError
 from .fitness import Results, evaluate
 
 
+# What a robot-step costs besides its rays, in rays (a ray about 1.6 to 2.5 us, the rest of a
+# robot-step about 3 to 4 us: measured on the development machines)
+STEP_IN_RAYS = 1.5
+
+
+def parts(n: int, k: int, costs=None) -> list[np.ndarray]:
+    """The robots of each of k parts. Without ``costs``, interleaved (robot i to part i mod k),
+    so that copies of one parent, often neighbours, are spread. With each robot's expected cost
+    (N,), the costliest first, each to the part that costs least so far: robots near walls and
+    lamp posts cast several times the rays of those in the open, and a worker that draws more
+    of them keeps the other waiting."""
+    if costs is None:
+        return [np.arange(i, n, k) for i in range(k)]
+    load, out = np.zeros(k), [[] for _ in range(k)]
+    for i in np.argsort(-np.asarray(costs, float), kind="stable"):
+        j = int(np.argmin(load))
+        out[j].append(i)
+        load[j] += costs[i]
+    return [np.sort(np.array(p, dtype=int)) for p in out]
+
+
+def expected_costs(rays: np.ndarray, steps: int) -> np.ndarray:
+    """Each robot's cost, in rays, in an evaluation like the one that cast ``rays`` (N,) in
+    ``steps`` steps a robot: its rays plus the rest of its steps."""
+    return np.asarray(rays, float) + STEP_IN_RAYS * steps
+
+
 def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
-                        workers: int = 1, track: bool = False) -> Results:
-    """``evaluate`` over ``workers`` parts, in this process when there is no executor. The parts
-    interleave the robots (robot i goes to part i mod k), so that the robots that cost more
-    (those near walls and lamp posts, often copies of one parent) are spread evenly."""
+                        workers: int = 1, track: bool = False, costs=None) -> Results:
+    """``evaluate`` over ``workers`` parts (``parts``: by ``costs`` when given, each robot's
+    expected cost), in this process when there is no executor."""
     n = len(programs)
     poses = np.broadcast_to(np.asarray(pose, float), (n, 3))
     if executor is None or workers <= 1 or n < 2:
         return evaluate(programs, detectors, life, poses, seeds, track=track)
-    k = min(workers, n)
-    futures = [executor.submit(evaluate, programs[i::k], detectors, life, poses[i::k], seeds[i::k],
-                               (), track) for i in range(k)]
+    split = parts(n, min(workers, n), costs)
+    futures = [executor.submit(evaluate, [programs[i] for i in p], detectors, life, poses[p],
+                               [seeds[i] for i in p], (), track) for p in split]
     out = Results(np.zeros(n, int), np.zeros(n, int), np.zeros(n), {},
                   np.zeros(n, int) if track else None,
-                  np.zeros((n, life.steps + 1)) if track else None)
-    for i, f in enumerate(futures):
+                  np.zeros((n, life.steps + 1)) if track else None, np.zeros(n, np.int64))
+    for p, f in zip(split, futures):
         r = f.result()
-        out.hits[i::k], out.collisions[i::k], out.fitness[i::k] = r.hits, r.collisions, r.fitness
+        out.hits[p], out.collisions[p], out.fitness[p], out.rays[p] = r.hits, r.collisions, r.fitness, r.rays
         if track:
-            out.distance[i::k] = r.distance
+            out.distance[p] = r.distance
             if r.first_hit is None:   # a task without lamp hits
                 out.first_hit = None
             else:
-                out.first_hit[i::k] = r.first_hit
+                out.first_hit[p] = r.first_hit
     return out
 
 

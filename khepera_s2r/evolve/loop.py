@@ -22,7 +22,7 @@ from ..schema import Mismatch, compile_schema
 from ..seeding import child, rng
 from ..sim.arena import Arena, arena_from_description, load_arena
 from ..tasks import REARM_RADIUS_M, TASKS
-from .executors import evaluate_population
+from .executors import evaluate_population, expected_costs
 from .fitness import Life, Results, evaluate, fitness
 
 # purposes of random streams below a generation
@@ -165,23 +165,31 @@ def held_out_trials(seed: int, arena: Arena, trials: int):
             for k in range(trials)]
 
 
-def next_generation(ranked: list[Program], settings: Settings, g: int) -> list[Program]:
+def next_generation(ranked: list[Program], settings: Settings, g: int,
+                    origins: list[int] | None = None) -> list[Program]:
     """Elitism, then the best ``keep`` fraction as parents drawn uniformly for reproduction,
-    subtree crossover and subtree mutation."""
+    subtree crossover and subtree mutation; ``origins``, when given, gets each child's first
+    parent (its index in ``ranked``)."""
     r = rng(np.random.SeedSequence(settings.seed), g, OPS)
     parents = ranked[:max(1, int(round(settings.keep * len(ranked))))]
-    out = [ranked[0]]
+    out, first = [ranked[0]], [0]
     probs = np.array([settings.reproduction, settings.crossover, settings.mutation])
     while len(out) < settings.population:
         op = r.choice(3, p=probs)
-        a = parents[r.integers(len(parents))]
+        ia = r.integers(len(parents))
+        a = parents[ia]
         if op == 0:
             out.append(a)
+            first.append(int(ia))
         elif op == 1:
-            b = parents[r.integers(len(parents))]
-            out.extend(crossover(a, b, r, settings.max_depth))
+            ib = r.integers(len(parents))
+            out.extend(crossover(a, parents[ib], r, settings.max_depth))
+            first += [int(ia), int(ib)]   # the second child is b's tree with a piece of a's
         else:
             out.append(mutate(a, r, settings.max_depth))
+            first.append(int(ia))
+    if origins is not None:
+        origins[:] = first[:settings.population]
     return out[:settings.population]
 
 
@@ -220,6 +228,7 @@ class Evolution:
         self.population: list[Program] = []
         self.generation = 0
         self.last: tuple[list[Program], Results] | None = None
+        self.costs: np.ndarray | None = None   # each program's expected cost (``parts``)
 
     def start(self) -> None:
         s = self.settings
@@ -255,12 +264,16 @@ class Evolution:
         g, s = self.generation, self.settings
         t0 = time.perf_counter()
         res = self.evaluate_generation(g)
-        ranked = [self.population[i] for i in np.argsort(res.fitness, kind="stable")]
+        order = np.argsort(res.fitness, kind="stable")
+        ranked = [self.population[i] for i in order]
         row = Generation.of(g, res, self.population, time.perf_counter() - t0)
         self.history.append(row)
         self.last = (self.population, res)
         # bred even after the last generation, so a finished run can be extended exactly
-        self.population = next_generation(ranked, s, g)
+        origins: list[int] = []
+        self.population = next_generation(ranked, s, g, origins)
+        # a child is expected to cost what its first parent cost: the workers' shares by it
+        self.costs = expected_costs(res.rays, s.steps)[order][origins]
         self.generation = g + 1
         self.checkpoint()
         return row
@@ -269,12 +282,13 @@ class Evolution:
         """The population's results over generation g's trials (their mean when several)."""
         s = self.settings
         parts = [evaluate_population(self.population, self.detectors, Life(room, s.steps, s.period_s, task=s.task),
-                                     pose, seeds, self.executor, self.workers)
+                                     pose, seeds, self.executor, self.workers, costs=self.costs)
                  for room, pose, seeds in generation_lives(s, self.arena, g)]
         if len(parts) == 1:
             return parts[0]
         return Results(*(np.mean([getattr(r, k) for r in parts], axis=0)
-                         for k in ("hits", "collisions", "fitness")))
+                         for k in ("hits", "collisions", "fitness")),
+                       rays=np.mean([r.rays for r in parts], axis=0))
 
     def checkpoint(self) -> None:
         data = {"format": "khepera-s2r.checkpoint", "settings": asdict(self.settings),

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..files import Fields, load_toml
 from ..paths import ARENAS
-from .kernels import distance_finish, distance_legs, segments_near
+from .kernels import segments_near, signed_distances
 
 WALL_HEIGHT_M = 0.05
 
@@ -130,16 +130,14 @@ class Geometry:
 
     def signed_distance(self, px: np.ndarray, py: np.ndarray):
         """Signed distance from points (any shape S) to every solid, and the outward unit normal
-        at the closest boundary point: arrays of shape S + (M,). The hot path of contacts, in
-        ``kernels`` around numpy's ``hypot``."""
+        at the closest boundary point: arrays of shape S + (M,) (``kernels.signed_distances``)."""
         px, py = np.asarray(px, float), np.asarray(py, float)
         if px.shape != py.shape:
             px, py = np.broadcast_arrays(px, py)
         shape = px.shape + (len(self.box_c) + len(self.circ),)
         px, py = px.ravel(), py.ravel()
         args = (self.box_c, self.box_h, self.box_cos, self.box_sin, self.aligned, self.circ)
-        a, b = distance_legs(px, py, *args)
-        d, nx, ny = distance_finish(px, py, np.hypot(a, b), *args)
+        d, nx, ny = signed_distances(px, py, *args)
         return d.reshape(shape), nx.reshape(shape), ny.reshape(shape)
 
     def segment_may_hit(self, ax, ay, bx, by, margin: float, skip: np.ndarray | None = None):

@@ -5,14 +5,15 @@ Two kinds:
 - decisions (which rays can hit a solid, or surely hit a post): conservative 2-D tests whose
   rounding never matters;
 - values: the same IEEE operations, in the same order, as the numpy formulas they replaced, so
-  the bits are the same (``tests/test_kernels.py``). They use no transcendental function but
-  libm's sin and cos, which numpy 2 uses too (numpy 1.x on an AVX-512 processor has its own, so
-  there the bits differ, as they differ between numpy versions anyway); numpy keeps ``arccos``
-  and ``hypot``, whose SIMD versions differ from libm's.
+  the bits are the same (``tests/test_kernels.py``). Their transcendental functions are the C
+  library's (sin, cos, acos, hypot), as numpy's are on most processors; on one with AVX-512,
+  numpy has SIMD versions of its own of arccos and hypot (and numpy 1.x of sin and cos) whose
+  last bits differ, so there the kernels give the bits every other processor gives.
 
-Each kernel does a whole stretch of a step between the calls that stay outside: PyBullet's ray
-casts and numpy's ``arccos`` and ``hypot``. A call costs one or two microseconds and every array it
-returns a little more, so the read and move kernels fill the world's buffers and return counts.
+Each kernel does a whole stretch of a step between PyBullet's ray casts: a read is ``read_rows``,
+``ir_rays``, the cast, ``light_rays``, the occlusion casts (seldom any), ``light_frames``; a move
+is ``command`` (at ``drive``) and ``move``. A call costs about 0.07 us an array argument and over
+1 us an array it returns, so kernels fill buffers (the world's, the sensors') and return counts.
 
 Compiled on first use and cached beside this file (``khepera_s2r.compiled``), so only the first
 run after an install pays the compilation (seconds).
@@ -78,10 +79,13 @@ def _may_hit(x0, y0, dx, dy, cx, cy, d, nx, ny, range_m, margin, width_m, height
 
 
 @jit
-def ir_rays(sx, sy, sth, near, cx, cy, sd, rows, cull, offsets, height_m, range_m, margin,
-            width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2):
-    """The IR rays (K,) to cast, of sensors (N, 8) at (sx, sy) facing sth, each ray turned by
-    its offset: the (robot, sensor, ray) of each and its ends (K, 3) at the sensors' height.
+def ir_rays(k_n, spose, near, centre, sd, rows, cull, offsets, height_m, range_m, margin,
+            width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2,
+            index, frm, to, cast):
+    """The IR rays to cast, of the sensors (first k_n of spose (3, ., 8): x, y, heading) of
+    robots centred at ``centre`` (2, .), each ray turned by its offset: the (robot, sensor, ray)
+    of each in ``index`` and its ends in frm, to (first places of (K x 8 x rays, 3) buffers) at
+    the sensors' height, each counted in ``cast`` (N,) at its robot's row; returns how many.
     With ``cull``, only rays of the robots flagged ``near`` that can hit a solid, by a
     conservative 2-D test, given the centres' signed distances and normals ``sd`` (3, ., M),
     robot k's in row rows[k]:
@@ -91,13 +95,10 @@ def ir_rays(sx, sy, sth, near, cx, cy, sd, rows, cull, offsets, height_m, range_
     - another box lies beyond the tangent line at its point closest to the robot's centre: a ray
       reaches it only if it crosses that line (for robots within ``reach_m`` of one);
     - circles exactly: the ray's closest approach to the centre, within ``circle_reach2``."""
-    n, s_n = sx.shape
-    r_n = offsets.shape[0]
-    size = n * s_n * r_n
-    index = np.empty((size, 3), np.int64)
-    frm, to = np.empty((size, 3)), np.empty((size, 3))
+    sx, sy, sth, cx, cy = spose[0], spose[1], spose[2], centre[0], centre[1]
+    s_n, r_n = sx.shape[1], offsets.shape[0]
     m = 0
-    for k in range(n):
+    for k in range(k_n):
         if cull and not near[k]:
             continue
         near_box, near_circle = False, False
@@ -119,8 +120,9 @@ def ir_rays(sx, sy, sth, near, cx, cy, sd, rows, cull, offsets, height_m, range_
                 index[m, 0], index[m, 1], index[m, 2] = k, s, r
                 frm[m, 0], frm[m, 1], frm[m, 2] = x0, y0, height_m
                 to[m, 0], to[m, 1], to[m, 2] = x0 + range_m * dx, y0 + range_m * dy, height_m
+                cast[rows[k]] += 1
                 m += 1
-    return index[:m], frm[:m], to[:m]
+    return m
 
 
 @jit
@@ -175,22 +177,6 @@ def ir_values(n, near, cull, index, frac, range_m, curve_m, curve_value, weights
 
 
 @jit
-def ir_and_cosines(near, index, frac, rows, clean, sx, sy, sth, cull, range_m, curve_m,
-                   curve_value, weights, lamp_xy, point_xyz, point_z2, win_heading):
-    """``ir_values`` of the robots ``rows`` into clean[0] (N, 8), and ``light_cosines``: the
-    step's two models meet here. Returns the cosines, the squared distances and the number of
-    rays that hit."""
-    values = ir_values(rows.size, near, cull, index, frac, range_m, curve_m, curve_value, weights)
-    hits = 0
-    for i in range(frac.size):
-        hits += frac[i] < 1.0
-    for a in range(rows.size):
-        clean[0, rows[a]] = values[a]
-    cosine, d2 = light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading)
-    return cosine, d2, hits
-
-
-@jit
 def _box_frame(px, py, box_c, box_cos, box_sin, aligned, b):
     """A point in box b's own frame (numpy's rotation formula; none for an unrotated box)."""
     qx, qy = px - box_c[b, 0], py - box_c[b, 1]
@@ -230,7 +216,7 @@ def distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
 @jit
 def finish_into(px, py, m, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, d, nx, ny):
     """Signed distances and outward unit normals (m, M) (in place) of the first m points from
-    the hypotenuses of their legs (numpy's ``hypot``): inside a box, the distance to its
+    the hypotenuses of their legs: inside a box, the distance to its
     nearest side."""
     nb, nc = box_c.shape[0], circles.shape[0]
     for k in range(m):
@@ -262,11 +248,13 @@ def finish_into(px, py, m, hyp, box_c, box_h, box_cos, box_sin, aligned, circles
 
 
 @jit
-def distance_finish(px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles):
-    """``finish_into`` for points (K,): distances and normals (K, M) (``signed_distance``)."""
-    d, nx, ny = np.empty_like(hyp), np.empty_like(hyp), np.empty_like(hyp)
-    finish_into(px, py, px.shape[0], hyp, box_c, box_h, box_cos, box_sin, aligned, circles, d,
-                nx, ny)
+def signed_distances(px, py, box_c, box_h, box_cos, box_sin, aligned, circles):
+    """Signed distances and outward normals (K, M) of points (K,) from every solid: the legs
+    (``legs_into``), their hypotenuses, then ``finish_into`` (``Geometry.signed_distance``)."""
+    a, b = distance_legs(px, py, box_c, box_h, box_cos, box_sin, aligned, circles)
+    d, nx, ny = np.empty_like(a), np.empty_like(a), np.empty_like(a)
+    finish_into(px, py, px.shape[0], np.hypot(a, b), box_c, box_h, box_cos, box_sin, aligned,
+                circles, d, nx, ny)
     return d, nx, ny
 
 
@@ -351,54 +339,49 @@ def segments_near(ax, ay, bx, by, margin, box_c, box_h, box_cos, box_sin, circle
 
 
 @jit
-def terms_and_lamp_rays(angle, d2, sx, sy, cx, cy, use_grid, half, core2, lamp_gain, point_gain,
-                        win_gain, lamp_xy, shadow, cell):
-    """``light_terms``, then the lines (3, K) (robot, sensor, lamp) of sensors a lamp shines
-    on, with the legs (4, K): each sensor's position and its offset to the lamp; with
-    ``use_grid``, only from robots standing in a cell of ``shadow`` (gx, gy, L) where that lamp
-    can be hidden (all, should one stand off the grid)."""
-    terms = light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain)
+def lamp_lines(terms, sx, sy, cx, cy, use_grid, lamp_xy, shadow, cell, lines, legs):
+    """The lines (robot, sensor, lamp) of sensors (K, 8) that a lamp shines on (``terms``
+    (K, 8, sources) above 0), into the first places of ``lines`` (3, .), with their legs
+    (4, .): each sensor's position and its offset to the lamp; with ``use_grid``, only from
+    robots standing in a cell of ``shadow`` (gx, gy, L) where that lamp can be hidden (all,
+    should one stand off the grid). Returns how many."""
     n, s_n = sx.shape
     l_n = lamp_xy.shape[0]
     ix, iy = np.floor(cx / cell), np.floor(cy / cell)
     for k in range(n):
         if not (ix[k] >= 0 and iy[k] >= 0 and ix[k] < shadow.shape[0] and iy[k] < shadow.shape[1]):
             use_grid = False
-    size = n * s_n * l_n
-    r, si, li = np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64)
     m = 0
     for k in range(n):
         for s in range(s_n):
             for j in range(l_n):
                 if terms[k, s, j] > 0 and (not use_grid or shadow[int(ix[k]), int(iy[k]), j]):
-                    r[m], si[m], li[m] = k, s, j
+                    lines[0, m], lines[1, m], lines[2, m] = k, s, j
+                    fx, fy = sx[k, s], sy[k, s]
+                    legs[0, m], legs[1, m] = fx, fy
+                    legs[2, m], legs[3, m] = lamp_xy[j, 0] - fx, lamp_xy[j, 1] - fy
                     m += 1
-    lines, legs = np.empty((3, m), np.int64), np.empty((4, m))
-    for i in range(m):
-        lines[0, i], lines[1, i], lines[2, i] = r[i], si[i], li[i]
-        fx, fy = sx[r[i], si[i]], sy[r[i], si[i]]
-        legs[0, i], legs[1, i] = fx, fy
-        legs[2, i], legs[3, i] = lamp_xy[li[i], 0] - fx, lamp_xy[li[i], 1] - fy
-    return terms, lines, legs
+    return m
 
 
 @jit
 def occlusion_rays(lines, legs, dist, cx, cy, cull, lamp_xy, lamp_r, width_m, height_m,
                    height_ray_m, ray_margin, sure_margin, robot_margin, box_c, box_h, box_cos,
-                   box_sin, circles, skip):
+                   box_sin, circles, skip, order, frm, to, counts):
     """The occlusion rays for the lines (3, K) from sensors (fx, fy) along the offsets (dx, dy)
-    (``legs``) of length ``dist`` (numpy's hypot) to 1 mm short of the lamp post. Each line
+    (``legs``) of length ``dist`` to 1 mm short of the lamp post. Each line
     goes to a group: 0, the lamp surely hidden (with ``cull``: the ray would surely cross a
     post or cylinder that can hide it, ``segment_crosses``); then the rays to cast, in the main world (1,
     a sensor outside the arena) or in the lamp's own (2 + its index). With ``cull``, a ray that
     passes near no solid that can hide its lamp is in none (from outside the arena, the line
-    from the robot's centre to the lamp is tested). Returns the lines by group (K,), the rays'
-    ends (K, 3) in that order, and the count per group (2 + lamps,)."""
+    from the robot's centre to the lamp is tested). Into the first places of the buffers: the
+    lines by group in ``order``, the rays' ends in that order in frm, to, and the count per
+    group in ``counts`` (2 + lamps,); returns how many lines have a group."""
     r, li = lines[0], lines[2]
     fx, fy, dx, dy = legs[0], legs[1], legs[2], legs[3]
     k_n, l_n = r.shape[0], lamp_xy.shape[0]
     ex, ey, group = np.empty(k_n), np.empty(k_n), np.empty(k_n, np.int64)
-    counts = np.zeros(l_n + 2, np.int64)
+    counts[:] = 0
     for i in range(k_n):
         a = dist[i] - lamp_r[li[i]] - 1e-3
         stop = (a if a >= 1e-4 else 1e-4) / (dist[i] if dist[i] >= 1e-9 else 1e-9)
@@ -418,19 +401,19 @@ def occlusion_rays(lines, legs, dist, cx, cy, cull, lamp_xy, lamp_r, width_m, he
         group[i] = g
         if g >= 0:
             counts[g] += 1
-    order = np.argsort(group, kind="mergesort")[k_n - counts.sum():]
-    frm, to = np.empty((order.size, 3)), np.empty((order.size, 3))
-    for q in range(order.size):
+    total = counts.sum()
+    order[:total] = np.argsort(group, kind="mergesort")[k_n - total:]
+    for q in range(total):
         i = order[q]
         frm[q, 0], frm[q, 1], frm[q, 2] = fx[i], fy[i], height_ray_m
         to[q, 0], to[q, 1], to[q, 2] = ex[i], ey[i], height_ray_m
-    return order, frm, to, counts
+    return total
 
 
 @jit
 def light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading):
     """For sensors (N, 8) at (sx, sy) facing sth: the cosine of the angle to each source
-    (N, 8, lamps + points + windows), clipped to [-1, 1] for numpy's ``arccos``, and the
+    (N, 8, lamps + points + windows), clipped to [-1, 1] for ``arccos``, and the
     squared distances (N, 8, lamps + points)."""
     n, s_n = sx.shape
     nl, npt, nw = lamp_xy.shape[0], point_xyz.shape[0], win_heading.shape[0]
@@ -477,6 +460,45 @@ def light_terms(angle, d2, half, core2, lamp_gain, point_gain, win_gain):
 
 
 @jit
+def light_rays(k_n, near, index, frac, rows, clean, spose, centre, cull, range_m, curve_m,
+               curve_value, weights, lamp_xy, point_xyz, point_z2, win_heading, half, core2,
+               lamp_gain, point_gain, win_gain, shadows, shadow, cell, lamp_r, width_m, height_m,
+               height_ray_m, ray_margin, sure_margin, robot_margin, box_c, box_h, box_cos,
+               box_sin, circles, skip, cast, terms, lines, legs, order, frm, to, counts):
+    """What lies between the IR casts and the occlusion casts of a read of the robots
+    rows[:k_n], their sensors and centres in spose and centre (``ir_rays``), the IR rays'
+    ``index`` and hit fractions ``frac``: their proximity values (``ir_values``) into clean[0] (N, 8),
+    each light source's irradiance (``light_cosines``, ``light_terms``) into terms (K, 8,
+    sources), and, when ``shadows`` (a lamp can be hidden somewhere), the lines from a sensor
+    to a lamp (``lamp_lines``) and their occlusion rays (``occlusion_rays``) into the buffers
+    that follow, the rays to cast counted in ``cast`` (N,) at their robot's row. Returns the IR
+    rays that hit, the lines, and the lines given a group."""
+    n = k_n
+    sx, sy, sth, cx, cy = spose[0, :n], spose[1, :n], spose[2, :n], centre[0, :n], centre[1, :n]
+    values = ir_values(n, near, cull, index[:frac.size], frac, range_m, curve_m, curve_value,
+                       weights)
+    hits = 0
+    for i in range(frac.size):
+        hits += frac[i] < 1.0
+    for a in range(n):
+        clean[0, rows[a]] = values[a]
+    cosine, d2 = light_cosines(sx, sy, sth, lamp_xy, point_xyz, point_z2, win_heading)
+    terms[:n] = light_terms(np.arccos(cosine), d2, half, core2, lamp_gain, point_gain, win_gain)
+    if not shadows:
+        return hits, 0, 0
+    m = lamp_lines(terms[:n], sx, sy, cx, cy, cull, lamp_xy, shadow, cell, lines, legs)
+    if m == 0:
+        return hits, 0, 0
+    total = occlusion_rays(lines[:, :m], legs[:, :m], np.hypot(legs[2, :m], legs[3, :m]), cx, cy,
+                           cull, lamp_xy, lamp_r, width_m, height_m, height_ray_m, ray_margin,
+                           sure_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles,
+                           skip, order, frm, to, counts)
+    for q in range(counts[0], total):   # those that surely cross a post are not cast
+        cast[rows[lines[0, order[q]]]] += 1
+    return hits, m, total
+
+
+@jit
 def light_values(terms, lines, cast, frac, n_lamps, n_points, ambient, dark, bright):
     """Light values (N, 8) from each source's irradiance (N, 8, sources), once the lamps
     hidden behind a solid are put out (in place): those of the lines (3, K) (robot, sensor,
@@ -502,22 +524,24 @@ def light_values(terms, lines, cast, frac, n_lamps, n_points, ambient, dark, bri
 
 
 @jit
-def light_frames(terms, lines, cast, frac, rows, clean, u, noisy, n_lamps, n_points, ambient,
-                 dark, bright, band, top):
-    """``light_values`` of the robots ``rows`` into clean[1] (N, 8), then every robot's frames
-    from clean (``quantize``)."""
-    light = light_values(terms, lines, cast, frac, n_lamps, n_points, ambient, dark, bright)
-    for a in range(rows.size):
+def light_frames(k_n, terms, lines, order, frac, rows, clean, u, noisy, n_lamps, n_points,
+                 ambient, dark, bright, band, top, out):
+    """``light_values`` of the robots rows[:k_n] (their terms (k_n, 8, sources), the lines and
+    the first order[:frac.size] of them cast) into clean[1] (N, 8), then every robot's frames
+    from clean into out (2, N, 8) (``quantize``)."""
+    light = light_values(terms[:k_n], lines, order[:frac.size], frac, n_lamps, n_points, ambient,
+                         dark, bright)
+    for a in range(k_n):
         clean[1, rows[a]] = light[a]
-    return quantize(clean[0], clean[1], u, noisy, band, top)
+    quantize(clean[0], clean[1], u, noisy, band, top, out)
 
 
 @jit
-def quantize(prox, light, u, noisy, band, top):
-    """Integer frames (N, 8), (N, 8) of noise-free values: each times 1 + band (2u - 1) when
-    ``noisy`` (u (N, 16): proximity, then light), rounded half to even, within 0..top."""
+def quantize(prox, light, u, noisy, band, top, out):
+    """Integer frames (2, N, 8) into ``out`` (proximity, light) of noise-free values: each
+    times 1 + band (2u - 1) when ``noisy`` (u (N, 16): proximity, then light), rounded half to
+    even, within 0..top."""
     n = prox.shape[0]
-    qp, ql = np.empty((n, 8), np.int64), np.empty((n, 8), np.int64)
     for k in range(n):
         for i in range(16):
             v = prox[k, i] if i < 8 else light[k, i - 8]
@@ -526,11 +550,7 @@ def quantize(prox, light, u, noisy, band, top):
             v = np.rint(v)
             v = v if v >= 0 else 0.0
             v = v if v <= top[i] else top[i]
-            if i < 8:
-                qp[k, i] = np.int64(v)
-            else:
-                ql[k, i - 8] = np.int64(v)
-    return qp, ql
+            out[i // 8, k, i % 8] = np.int64(v)
 
 
 # ---- motion and contacts ---------------------------------------------------------------------
@@ -664,27 +684,15 @@ def piece_start(x, y, th, v, w, dt, pieces, i, clearance, sense_m, box_c, box_h,
 
 
 @jit
-def _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
-                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0):
-    """The legs of the nr robots just pushed, for their new distances; or, none pushed, the m
-    checked robots settled."""
-    if nr == 0:
-        settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
-    else:
-        qx, qy = px[rows[:nr]], py[rows[:nr]]
-        legs_into(qx, qy, nr, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
-
-
-@jit
-def first_push(m, check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, circles,
-               radius_m, eps_m, contact, dist, rows, legs, x, y, sd_at, sd, clearance, nk, k,
-               x0, y0):
-    """The distances of the m checked robots from their hypotenuses; flags in ``contact`` (OR)
-    those within ``eps_m`` of a solid and pushes out (``push_out``) those that penetrate one.
-    Returns how many were pushed, with their new legs; when none was, the robots are settled
-    (``settle``) here."""
-    finish_into(px, py, m, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, dist[0],
-                dist[1], dist[2])
+def push_free(m, nk, iterations, check, px, py, legs, dist, rows, box_c, box_h, box_cos, box_sin,
+              aligned, circles, radius_m, eps_m, contact, x, y, sd_at, sd, clearance, k, x0, y0):
+    """Contacts of the m robots checked, at (px, py) with the legs of their distances: flags in
+    ``contact`` (OR) those within ``eps_m`` of a solid, pushes those that penetrate one out
+    along the normals (``push_out``), up to ``iterations`` times with their distances anew (a
+    push may reach another solid), then settles them (``settle``: those still stuck go back to
+    where they were before the piece, for the nk moved)."""
+    finish_into(px, py, m, np.hypot(legs[0, :m], legs[1, :m]), box_c, box_h, box_cos, box_sin,
+                aligned, circles, dist[0], dist[1], dist[2])
     nr = 0
     for a in range(m):
         if dist[0, a, :].min() - radius_m < eps_m:
@@ -693,28 +701,44 @@ def first_push(m, check, px, py, hyp, box_c, box_h, box_cos, box_sin, aligned, c
             rows[nr] = a
             nr += 1
     nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m)
-    _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
-                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0)
-    return nr
+    for i in range(iterations):
+        if nr == 0:
+            break
+        qx, qy = px[rows[:nr]], py[rows[:nr]]
+        legs_into(qx, qy, nr, box_c, box_h, box_cos, box_sin, aligned, circles, legs[0], legs[1])
+        new = np.empty((3, nr, dist.shape[2]))
+        finish_into(qx, qy, nr, np.hypot(legs[0, :nr], legs[1, :nr]), box_c, box_h, box_cos,
+                    box_sin, aligned, circles, new[0], new[1], new[2])
+        for a in range(nr):
+            dist[:, rows[a]] = new[:, a]
+        nr = still_inside(rows, nr, dist[0], radius_m)
+        nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if i < iterations - 1 else 0
+    settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, nk, k, x0, y0)
 
 
 @jit
-def push_again(m, check, nr, rows, px, py, hyp, dist, box_c, box_h, box_cos, box_sin, aligned,
-               circles, radius_m, eps_m, more, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0):
-    """The new distances of the nr pushed robots from their hypotenuses; those still inside a
-    solid are pushed once more if ``more``. Returns how many were, with their new legs; when
-    none was, the m checked robots are settled (``settle``) here."""
-    qx, qy = px[rows[:nr]], py[rows[:nr]]
-    new = np.empty((3, nr, dist.shape[2]))
-    finish_into(qx, qy, nr, hyp, box_c, box_h, box_cos, box_sin, aligned, circles, new[0],
-                new[1], new[2])
-    for a in range(nr):
-        dist[:, rows[a]] = new[:, a]
-    nr = still_inside(rows, nr, dist[0], radius_m)
-    nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if more else 0
-    _after_push(m, check, nr, rows, px, py, dist, box_c, box_h, box_cos, box_sin, aligned,
-                circles, radius_m, eps_m, legs, x, y, sd_at, sd, clearance, nk, k, x0, y0)
-    return nr
+def move(x, y, th, cmd, factor, unit, wheel_base, dt, piece_m, travel, clearance, sense_m,
+         box_c, box_h, box_cos, box_sin, aligned, circles, radius_m, eps_m, iterations, sd_at, sd,
+         contact, was, collisions, onset, fw, iw, legs, dist):
+    """One kinematic move of dt under the held commands: the speeds (``velocities``), then
+    piece by piece along the arc (``piece_start``) the contacts of the robots that may touch a
+    solid (``push_free``); ``contact`` (N,) starts cleared, ``onset`` gets the contacts that
+    were not there before (``was``), counted into ``collisions``. fw (7, N) and iw (4, N) are
+    the world's buffers: v, w, x0, y0, chord, px, py and pieces, k, check, rows."""
+    v, w, x0, y0, chord, px, py = fw[0], fw[1], fw[2], fw[3], fw[4], fw[5], fw[6]
+    pieces, k, check, rows = iw[0], iw[1], iw[2], iw[3]
+    most = velocities(cmd, factor, unit, wheel_base, dt, piece_m, travel, True, v, w, pieces)
+    for i in range(most):
+        nk, m = piece_start(x, y, th, v, w, dt, pieces, i, clearance, sense_m, box_c, box_h,
+                            box_cos, box_sin, aligned, circles, k, x0, y0, chord, check, px, py,
+                            legs)
+        if m:
+            push_free(m, nk, iterations, check, px, py, legs, dist, rows, box_c, box_h, box_cos,
+                      box_sin, aligned, circles, radius_m, eps_m, contact, x, y, sd_at, sd,
+                      clearance, k, x0, y0)
+    for j in range(onset.size):
+        onset[j] = contact[j] and not was[j]
+        collisions[j] += onset[j]
 
 
 @jit

@@ -7,8 +7,8 @@ exactly), and an occlusion ray only for a sensor-lamp line that passes near an i
 (the surrounding walls can never stand between two points inside the arena), in a world of its
 own that holds only the solids that can hide its lamp, and not when it surely crosses a post.
 Culling never changes a reading: a ray not cast is a ray that would have missed, or one that would
-surely have hit a post. The kernels (``kernels``) do the arithmetic; this module strings them
-around PyBullet's casts and numpy's ``arccos`` and ``hypot``.
+surely have hit a post. The kernels (``kernels``) do the arithmetic, in buffers of this object's
+own; this module strings them around PyBullet's casts.
 """
 
 from __future__ import annotations
@@ -18,8 +18,7 @@ from .bullet import pb
 
 from ..robot import Profile
 from .arena import OBSTACLE_GROUP, Arena, Geometry, build_bodies
-from .kernels import (ir_and_cosines, ir_rays, light_frames, light_terms, occlusion_rays,
-                      terms_and_lamp_rays)
+from .kernels import ir_rays, light_frames, light_rays
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -94,7 +93,6 @@ class Sensors:
         self.ray_offsets = np.linspace(-a, a, k) if k > 1 else np.zeros(1)
         self.ray_weights = np.asarray(profile.prox_ray_weights, float)
         self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
-        self._none = np.zeros((3, 0), np.int64), np.zeros(0, np.int64), np.zeros(0)   # no lamp hidden
         nb = len(self.geo.boxes)
         straight = np.isclose(np.abs(self.geo.box_cos * self.geo.box_sin), 0.0, atol=1e-12)
         self.box_margin = np.where(straight, CULL_MARGIN_M, CULL_MARGIN_ROUND_M)
@@ -115,20 +113,31 @@ class Sensors:
                     self.inner[0], self.inner[1], self.n_walls, self.n_boxes,
                     self.reach_m + CULL_MARGIN_ROUND_M, self.box_margin, self.geo.circ,
                     self.circ_reach2)
-        self._values = (pr.prox_range_m, pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
-                        self.lamp_xy, self.point_xyz, self.point_z2, self.win_heading)
-        self._gains = (pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
-                       self.point_gain, self.win_gain)
+        shadow = self.shadow if self.shadow is not None else np.zeros((0, 0, len(self.lamp_xy)), bool)
+        self._light = (pr.prox_range_m, pr.prox_curve_m, pr.prox_curve_value, self.ray_weights,
+                       self.lamp_xy, self.point_xyz, self.point_z2, self.win_heading,
+                       pr.light_cone_half_angle_rad, pr.light_core_radius_m**2, self.lamp_gain,
+                       self.point_gain, self.win_gain, self.shadow is not None, shadow,
+                       self.shadow_cell if self.shadow is not None else 1.0, self.lamp_r,
+                       self.inner[0], self.inner[1], pr.prox_height_m, CULL_MARGIN_ROUND_M,
+                       SURE_MARGIN_M, self._occlusion_margin(), g.box_c, g.box_h, g.box_cos,
+                       g.box_sin, g.circ, self.lamp_skip)
         self._worlds = [self.client] + self.shadow_clients
-        if self.shadow is not None:
-            self._grid = (self.lamp_xy, self.shadow, self.shadow_cell)
-            self._occlusion = (self.lamp_xy, self.lamp_r, self.inner[0], self.inner[1],
-                               pr.prox_height_m, CULL_MARGIN_ROUND_M, SURE_MARGIN_M,
-                               self._occlusion_margin(),
-                               g.box_c, g.box_h, g.box_cos, g.box_sin, g.circ, self.lamp_skip)
         self._frames = (len(self.lamp_xy), len(self.point_xyz), float(self.ambient),
                         float(pr.light_dark), float(pr.light_bright), self._noise_band,
                         self._frame_max)
+        self._buffers(1)
+
+    def _buffers(self, n: int) -> None:
+        """What the read kernels fill, for up to n robots: the IR rays, the sources' terms, the
+        sensor-lamp lines and their occlusion rays (``kernels.light_rays``)."""
+        rays, lines = n * 8 * len(self.ray_offsets), n * 8 * len(self.lamp_xy)
+        sources = len(self.lamp_xy) + len(self.point_xyz) + len(self.win_heading)
+        self._room = n
+        self._ray_buf = (np.empty((rays, 3), np.int64), np.empty((rays, 3)), np.empty((rays, 3)))
+        self._light_buf = (np.empty((n, 8, sources)), np.empty((3, lines), np.int64),
+                           np.empty((4, lines)), np.empty(lines, np.int64), np.empty((lines, 3)),
+                           np.empty((lines, 3)), np.zeros(len(self.lamp_xy) + 2, np.int64))
 
     def close(self) -> None:
         for c in self.shadow_clients:
@@ -137,40 +146,42 @@ class Sensors:
         self.shadow_clients = []
 
     # -- one frame -----------------------------------------------------------------------------
-    def update(self, clean, rows, sx, sy, sth, cx, cy, near, sd, u):
-        """Model the sensors of the robots ``rows`` (K,) of a batch of N: sensors at (sx, sy)
-        facing sth (K, 8), centres at (cx, cy) (K,); only those flagged ``near`` can be within
-        range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals to the
-        solids (valid for the near ones). Their noise-free proximity and light values go to
-        ``clean`` (2, N, 8); returns the integer frames of all N robots from clean: proximity
+    def update(self, clean, k, rows, spose, centre, near, sd, u, cast):
+        """Model the sensors of the first k robots ``rows`` of a batch of N: sensors at spose
+        (3, ., 8) (x, y, heading), centres at ``centre`` (2, .); only those flagged ``near`` can
+        be within range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals
+        to the solids (valid for the near ones). Their noise-free proximity and light values go
+        to ``clean`` (2, N, 8); returns the integer frames of all N robots from clean: proximity
         (N, 8) in 0..1023 and light (N, 8) in 0..525, with multiplicative noise from uniform
-        [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None.
+        [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None. The
+        rays cast are counted in ``cast`` (N,), per robot.
 
         Light: the irradiance in lamp units is the ambient light, then the lamps (those hidden
         behind a solid put out), the point lights and the windows, each through the angular
         response of the sensor's cone (Michel's model with a 60-degree cone is cos(1.5 angle))."""
-        index, frm, to = ir_rays(sx, sy, sth, near, cx, cy, sd, rows, self.cull, *self._ir)
-        frac = cast_rays(self.client, frm, to) if len(frm) else self._no_rays
-        cosine, d2, hits = ir_and_cosines(near, index, frac, rows, clean, sx, sy, sth, self.cull,
-                                          *self._values)
-        self._count("IR", len(frac), hits)
-        if self.shadow is None:   # no lamp can be hidden
-            terms, lines, *hidden = light_terms(np.arccos(cosine), d2, *self._gains), *self._none
-        else:
-            terms, lines, legs = terms_and_lamp_rays(np.arccos(cosine), d2, sx, sy, cx, cy,
-                                                     self.cull, *self._gains, *self._grid)
-            hidden = self._hidden(lines, legs, cx, cy)
+        if k > self._room:
+            self._buffers(k)
+        _, frm, to = self._ray_buf
+        m = ir_rays(k, spose, near, centre, sd, rows, self.cull, *self._ir, *self._ray_buf, cast)
+        frac = cast_rays(self.client, frm[:m], to[:m]) if m else self._no_rays
+        hits, _, cast = light_rays(k, near, self._ray_buf[0], frac, rows, clean, spose, centre,
+                                   self.cull, *self._light, cast, *self._light_buf)
+        self._count("IR", m, hits)
         noisy = self.noise and u is not None
-        return light_frames(terms, lines, *hidden, rows, clean, u if noisy else self._no_noise,
-                            noisy, *self._frames)
+        out = np.empty((2, clean.shape[1], 8), np.int64)
+        light_frames(k, *self._light_buf[:2], self._light_buf[3],
+                     self._hidden(cast) if cast else self._no_rays, rows, clean,
+                     u if noisy else self._no_noise, noisy, *self._frames, out)
+        return out[0], out[1]
 
     def read(self, sx, sy, sth, cx, cy, near, u: np.ndarray | None):
         """Integer frames of sensors at (sx, sy, sth) (N, 8) on robots centred at (cx, cy) (N,),
         of which ``near`` (N,) flags those that may be within range of a solid: ``update`` for
         sensors placed anywhere (no world's robots behind them)."""
-        clean = np.empty((2, len(sx), 8))
-        return self.update(clean, np.arange(len(sx)), sx, sy, sth, cx, cy, near,
-                           np.stack(self.geo.signed_distance(cx, cy)), u)
+        n = len(sx)
+        return self.update(np.empty((2, n, 8)), n, np.arange(n), np.stack([sx, sy, sth]),
+                           np.stack([cx, cy]), near, np.stack(self.geo.signed_distance(cx, cy)), u,
+                           np.zeros(n, np.int64))
 
     @property
     def rays_cast(self) -> int:
@@ -198,25 +209,18 @@ class Sensors:
     def _occlusion_margin(self) -> float:
         return self.p.radius_m + 1e-3   # the sensors lie within the robot's radius of its centre
 
-    def _hidden(self, lines, legs, cx, cy) -> tuple[np.ndarray, np.ndarray]:
-        """Which of the lines (3, K) from a sensor to a lamp (``kernels.terms_and_lamp_rays``) a
-        solid hides, as the lines decided and their rays' hit fractions (a hit hides the lamp).
-        A ray goes to the lamp post's surface; it is cast only if the robot stands where that
-        lamp can be hidden at all and the ray passes near a solid that can hide it, and not when
-        it surely crosses a post (``kernels.segment_crosses``: that lamp is hidden, fraction 0).
-
-        A sensor outside the arena (only the perceptron training places robots there) can have
-        a wall between it and a lamp: its rays go to the main world, and are cast where the
-        line from the robot's centre to the lamp passes near an interior solid."""
-        if lines.shape[1] == 0:
-            return self._none[1:]
-        order, frm, to, counts = occlusion_rays(lines, legs, np.hypot(legs[2], legs[3]), cx, cy,
-                                                self.cull, *self._occlusion)
-        sure, *cast = counts.tolist()
-        lo, fracs = sure, [0.0] * sure   # those lamps are hidden: no ray needed
-        for client, c in zip(self._worlds, cast):
-            if c:   # the main world, then each lamp's own
+    def _hidden(self, cast: int) -> np.ndarray:
+        """The hit fractions of the occlusion rays of the ``cast`` lines given a group by
+        ``kernels.occlusion_rays`` (a hit hides the lamp): those that surely cross a post first
+        (``kernels.segment_crosses``: no ray needed, fraction 0), then the rays cast in the main
+        world (a sensor outside the arena: only the perceptron training places robots there, and
+        a wall can stand between it and a lamp) and in each lamp's own."""
+        frm, to, counts = self._light_buf[4:]
+        sure, *groups = counts.tolist()
+        lo, fracs = sure, [0.0] * sure
+        for client, c in zip(self._worlds, groups):
+            if c:
                 fracs += fractions(client, frm[lo:lo + c], to[lo:lo + c])
                 lo += c
-        self._count("occlusion", len(fracs) - sure, len(fracs) - fracs.count(1.0) - sure)
-        return order, np.array(fracs, dtype=float)
+        self._count("occlusion", cast - sure, cast - fracs.count(1.0) - sure)
+        return np.array(fracs, dtype=float)

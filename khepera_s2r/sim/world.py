@@ -24,12 +24,12 @@ from ..tasks import make_task
 from ..seeding import MOTOR, SENSE, NoiseBank, as_seed, child
 from .arena import OBSTACLE_GROUP, Arena, build_bodies
 from .bullet import pb
-from .kernels import (command, distance_legs, first_push, onsets, piece_start, push_again,
-                      read_rows, velocities)
+from .kernels import command, distance_legs, move, onsets, push_free, read_rows, velocities
 from .sensors import Sensors
 from .urdf import urdf_path
 
 CONTACT_EPS_M = 1e-6
+PUSHES = 3   # push-outs per move piece at most: a push may reach another solid
 ROBOT_GROUP = 2
 MODES = ("kinematic", "dynamic")
 
@@ -40,12 +40,12 @@ class Events:
 
 
 class _Work:
-    """Buffers a step fills (``kernels``: read_rows, velocities, piece_start, first_push, ...)."""
+    """Buffers a step fills (``kernels``: read_rows, move, push_free, ...)."""
 
     def __init__(self, n: int, m: int):
-        self.v, self.w, self.pieces = np.empty(n), np.empty(n), np.ones(n, np.int64)
-        self.k, self.check, self.rows = (np.zeros(n, np.int64) for _ in range(3))
-        self.x0, self.y0, self.chord, self.px, self.py = (np.zeros(n) for _ in range(5))
+        self.fw, self.iw = np.zeros((7, n)), np.zeros((4, n), np.int64)   # as ``kernels.move``
+        self.v, self.w, self.x0, self.y0, self.chord, self.px, self.py = self.fw
+        self.pieces, self.k, self.check, self.rows = self.iw
         self.legs, self.dist = np.zeros((2, n, m)), np.zeros((3, n, m))
         # what a read models (``kernels.read_rows``)
         self.moved, self.stale, self.near = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(n, bool)
@@ -134,6 +134,7 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
+        self.rays_cast = np.zeros(self.n, np.int64)   # per robot: what its readings cost
         m = len(self.geo.box_c) + len(self.geo.circ)
         self._sd_at, self._sd = np.full((self.n, 2), np.nan), np.zeros((3, self.n, m))
         if self.mode == "dynamic":
@@ -170,15 +171,14 @@ class World:
         k, n_stale = read_rows(self.x, self.y, self.th, self._seen, every, pr.sensor_xy_m,
                                pr.sensor_heading_rad, self._clearance, self.sense_m, self._sd_at,
                                w.moved, w.spose, w.centre, w.near, w.stale)
-        rows, (sx, sy, sth), (cx, cy), near = w.moved[:k], w.spose[:, :k], w.centre[:, :k], w.near[:k]
         if self.mode == "dynamic":
-            sx, sy, sth = self._dyn_sensor_poses()
+            w.spose[:] = self._dyn_sensor_poses()
         if n_stale:   # the contacts did not compute them where these robots stand
-            stale = w.stale[:n_stale]
-            g = rows[stale]
-            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx[stale], cy[stale])
-            self._sd_at[g, 0], self._sd_at[g, 1] = cx[stale], cy[stale]
-        return self.sensors.update(self._clean, rows, sx, sy, sth, cx, cy, near, self._sd, u)
+            g, (cx, cy) = w.moved[w.stale[:n_stale]], w.centre[:, w.stale[:n_stale]]
+            self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx, cy)
+            self._sd_at[g, 0], self._sd_at[g, 1] = cx, cy
+        return self.sensors.update(self._clean, k, w.moved, w.spose, w.centre, w.near, self._sd, u,
+                                   self.rays_cast)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
@@ -189,31 +189,21 @@ class World:
     def advance(self, dt: float) -> Events:
         """Let dt seconds pass with the held commands; returns this step's events."""
         pr, w = self.pr, self._work
-        kinematic = self.mode == "kinematic"   # the encoders count wheel turns
-        most = velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
-                          0.5 * pr.radius_m, self.wheel_travel_m, kinematic, w.v, w.w, w.pieces)
         was = self.contact
-        if kinematic:
-            self._move_kinematic(dt, most)
+        if self.mode == "kinematic":   # along the exact arc, the encoders counting wheel turns
+            self.contact, onset = np.zeros(self.n, bool), np.empty(self.n, bool)
+            move(self.x, self.y, self.th, self.cmd, self.factor, pr.speed_unit_m_s,
+                 pr.wheel_base_m, dt, 0.5 * pr.radius_m, self.wheel_travel_m, self._clearance,
+                 self.sense_m, *self._solids, pr.radius_m, CONTACT_EPS_M, PUSHES, self._sd_at,
+                 self._sd, self.contact, was, self.collisions, onset, w.fw, w.iw, w.legs, w.dist)
         else:
+            velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
+                       0.5 * pr.radius_m, self.wheel_travel_m, False, w.v, w.w, w.pieces)
             self._advance_dynamic(w.v, w.w, dt)
+            onset = onsets(self.contact, was, self.collisions)
         self.t_ns += int(round(dt * 1e9))
-        self.events = Events(onsets(self.contact, was, self.collisions))
+        self.events = Events(onset)
         return self.events
-
-    def _move_kinematic(self, dt, pieces: int) -> None:
-        """Move along the exact arc in pieces no longer than half the robot's radius, so no
-        move jumps a solid; a piece that the push-out cannot make free is undone. Only robots
-        whose clearance (a lower bound: it falls by each piece's chord) is below ``sense_m``
-        are checked against the solids; their distances are kept for the next reading."""
-        w = self._work
-        self.contact = np.zeros(self.n, bool)
-        for i in range(pieces):
-            nk, m = piece_start(self.x, self.y, self.th, w.v, w.w, dt, w.pieces, i,
-                                self._clearance, self.sense_m, *self._solids, w.k, w.x0, w.y0,
-                                w.chord, w.check, w.px, w.py, w.legs)
-            if m:
-                self._push_free(m, nk)
 
     # -- contacts ----------------------------------------------------------------------
     def _resolve(self) -> None:
@@ -222,22 +212,9 @@ class World:
         self.contact, self._clearance = np.zeros(self.n, bool), np.zeros(self.n)
         w.check[:], w.px[:], w.py[:] = np.arange(self.n), self.x, self.y
         w.legs[0], w.legs[1] = distance_legs(self.x, self.y, *self._solids)
-        self._push_free(self.n, 0)
-
-    def _push_free(self, m: int, nk: int, iterations: int = 3) -> None:
-        """Flag contact for the m robots checked (``_work``), push those that penetrate a solid
-        out along the normals (up to ``iterations`` times), and settle them (those still stuck
-        go back to where they were before the piece, for the nk moved)."""
-        r, w, geo = self.pr.radius_m, self._work, self._solids
-        settling = (self.x, self.y, self._sd_at, self._sd, self._clearance, nk, w.k, w.x0, w.y0)
-        pushed = first_push(m, w.check, w.px, w.py, np.hypot(w.legs[0, :m], w.legs[1, :m]), *geo,
-                            r, CONTACT_EPS_M, self.contact, w.dist, w.rows, w.legs, *settling)
-        for i in range(iterations):   # those pushed may touch another solid: distances anew
-            if not pushed:
-                break
-            pushed = push_again(m, w.check, pushed, w.rows, w.px, w.py,
-                                np.hypot(w.legs[0, :pushed], w.legs[1, :pushed]), w.dist, *geo,
-                                r, CONTACT_EPS_M, i < iterations - 1, w.legs, *settling)
+        push_free(self.n, 0, PUSHES, w.check, w.px, w.py, w.legs, w.dist, w.rows, *self._solids,
+                  self.pr.radius_m, CONTACT_EPS_M, self.contact, self.x, self.y, self._sd_at,
+                  self._sd, self._clearance, w.k, w.x0, w.y0)
 
     # -- dynamic mode ---------------------------------------------------------------------------
     def _advance_dynamic(self, v, w, dt) -> None:
