@@ -19,8 +19,8 @@ from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program, ramped_half_and_half
 from khepera_s2r.control.runner import Runner
 from khepera_s2r.errors import InputError
-from khepera_s2r.evolve.executors import evaluate_population, local_pool
-from khepera_s2r.evolve.fitness import Life, evaluate, fitness
+from khepera_s2r.evolve.executors import evaluate_population, expected_costs, local_pool, parts
+from khepera_s2r.evolve.fitness import Life, evaluate, fitness, kept_world
 from khepera_s2r.evolve.loop import Evolution, Settings, next_generation, start_pose
 from khepera_s2r.evolve.run import run
 from khepera_s2r.sim.arena import load_arena
@@ -63,9 +63,38 @@ def test_split_over_workers_changes_nothing():
     seeds = [np.random.SeedSequence(2, spawn_key=(i,)) for i in range(10)]
     life = Life(ARENA, steps=150)
     one = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds)
+    costs = expected_costs(one.rays, life.steps)
     with local_pool(2) as pool:
         two = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 3)
-    assert np.array_equal(one.fitness, two.fitness) and np.array_equal(one.hits, two.hits)
+        by_cost = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 2, costs=costs)
+    for r in (two, by_cost):
+        assert np.array_equal(one.fitness, r.fitness) and np.array_equal(one.hits, r.hits)
+        assert np.array_equal(one.rays, r.rays) and np.array_equal(one.collisions, r.collisions)
+
+
+def test_parts_spread_the_costly_robots():
+    """Robots by cost (``parts``): each robot in one part, the costliest first to the cheapest
+    part, so that a few robots that cast many rays do not all go to one worker."""
+    costs = np.array([1.0] * 8 + [9.0, 9.0, 8.0, 1.0])
+    split = parts(len(costs), 2, costs)
+    assert sorted(np.concatenate(split).tolist()) == list(range(12))
+    loads = sorted(costs[p].sum() for p in split)
+    assert loads == [17.0, 18.0]   # interleaved, the even robots would cost 21 against 14
+    assert [costs[p].sum() for p in parts(len(costs), 2)] == [21.0, 14.0]
+    assert [p.tolist() for p in parts(5, 2)] == [[0, 2, 4], [1, 3]]
+
+
+def test_each_robot_counts_the_rays_cast_for_it():
+    """A world's per-robot ray counts (the split's costs) add up to the rays its sensors cast."""
+    programs = ramped_half_and_half(np.random.default_rng(5), 12)
+    seeds = [np.random.SeedSequence(4, spawn_key=(i,)) for i in range(12)]
+    life = Life(load_arena("office"), steps=200)
+    cast = kept_world(life.arena, 12, True).sensors.ray_hits
+    before = sum(c for c, _ in cast.values())
+    res = evaluate(programs, DET, life, (0.5, 0.5, 0), seeds)
+    assert res.rays.sum() == sum(c for c, _ in cast.values()) - before > 0
+    alone = evaluate(programs[3:4], DET, life, (0.5, 0.5, 0), seeds[3:4])
+    assert alone.rays[0] == res.rays[3]
 
 
 def test_start_poses_are_free_and_seeded():
@@ -82,8 +111,15 @@ def test_next_generation_keeps_the_elite_and_the_size():
     nxt = next_generation(ranked, s, 0)
     assert len(nxt) == 20 and nxt[0] == ranked[0]
     assert all(p.depth <= s.max_depth for p in nxt)
-    assert nxt == next_generation(ranked, s, 0)
+    origins: list[int] = []
+    assert nxt == next_generation(ranked, s, 0, origins)
     assert nxt != next_generation(ranked, s, 1)
+    # each child's first parent, in ranked: a copy (or a failed crossover's) is that parent
+    assert len(origins) == 20 and origins[0] == 0
+    parents = ranked[:int(round(s.keep * 20))]
+    assert all(0 <= o < len(parents) for o in origins)
+    copies = [(c, o) for c, o in zip(nxt[1:], origins[1:]) if any(c is p for p in parents)]
+    assert copies and all(c is parents[o] for c, o in copies)
 
 
 def _history(path):
