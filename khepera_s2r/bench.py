@@ -174,8 +174,8 @@ POOL_ROUNDS = 5
 def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
     """One process against a pool of workers on the same batch, alternately, ``POOL_ROUNDS``
     times each (the best kept): steps per wall second, and CPU seconds (the workers' summed) per
-    robot-step. The pool splits the robots as an evolution does (``executors.parts``): by each
-    one's rays in the previous evaluation (here the one process's first), and, for comparison,
+    robot-step. The pool splits the robots as an evolution does (``executors.parts``): by what
+    each one's rays cost in the previous evaluation (here the one process's first), and, for comparison,
     interleaved. On a loaded machine the wall clock says how much of the cores the pool got;
     the CPU ratio says what the split costs, and so the most the pool can give on free cores.
     The workers are started, and have imported everything, before the clock starts."""
@@ -190,10 +190,10 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
         evaluate_population(progs, det, Life(arena, 2), pose, seeds, pool, workers)   # ... and warm
         for _ in range(POOL_ROUNDS):
             w, c = time.perf_counter(), time.process_time()
-            rays = evaluate(progs, det, life, poses, seeds).rays
+            cost = evaluate(progs, det, life, poses, seeds).ray_cost
             wall["one"] = max(wall["one"], n * steps / (time.perf_counter() - w))
             cpu["one"] = min(cpu["one"], time.process_time() - c)
-            splits.setdefault("pool", parts(n, workers, expected_costs(rays, steps)))
+            splits.setdefault("pool", parts(n, workers, expected_costs(cost, steps)))
             for name, split in splits.items():
                 w = time.perf_counter()   # evaluate_population's split, timed inside the workers
                 done = [pool.submit(_cpu_evaluate, [progs[i] for i in p], det, life, poses[p],
@@ -304,7 +304,7 @@ def run_benchmark(args) -> dict:
         pool = _pool(programs, det, arena, pose, steps, ref, args.workers)
         print(f"  pool, batch of {ref}, wall clock: one process {pool['one']:,.0f}, {args.workers} workers "
               f"{pool['pool']:,.0f} steps/s: {pool['pool'] / pool['one']:.2f}x one")
-        print(f"    split by the robots' rays in the previous evaluation; interleaved "
+        print(f"    split by what the robots' rays cost in the previous evaluation; interleaved "
               f"{pool['interleaved']:,.0f} steps/s: {pool['interleaved'] / pool['one']:.2f}x one")
         print(f"    the workers' CPU per robot-step: {pool['cpu_ratio']:.2f}x one process's, so at most "
               f"{args.workers / pool['cpu_ratio']:.2f}x one on {args.workers} free cores")

@@ -24,6 +24,7 @@ from khepera_s2r.evolve.fitness import Life, evaluate, fitness, kept_world
 from khepera_s2r.evolve.loop import Evolution, Settings, next_generation, start_pose
 from khepera_s2r.evolve.run import run
 from khepera_s2r.sim.arena import load_arena
+from khepera_s2r.sim.sensors import OCCLUSION_RAY_COST
 from khepera_s2r.sim.world import SimRobot
 
 ARENA = load_arena("paper")
@@ -63,13 +64,13 @@ def test_split_over_workers_changes_nothing():
     seeds = [np.random.SeedSequence(2, spawn_key=(i,)) for i in range(10)]
     life = Life(ARENA, steps=150)
     one = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds)
-    costs = expected_costs(one.rays, life.steps)
+    costs = expected_costs(one.ray_cost, life.steps)
     with local_pool(2) as pool:
         two = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 3)
         by_cost = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 2, costs=costs)
     for r in (two, by_cost):
         assert np.array_equal(one.fitness, r.fitness) and np.array_equal(one.hits, r.hits)
-        assert np.array_equal(one.rays, r.rays) and np.array_equal(one.collisions, r.collisions)
+        assert np.array_equal(one.ray_cost, r.ray_cost) and np.array_equal(one.collisions, r.collisions)
 
 
 def test_parts_spread_the_costly_robots():
@@ -84,17 +85,21 @@ def test_parts_spread_the_costly_robots():
     assert [p.tolist() for p in parts(5, 2)] == [[0, 2, 4], [1, 3]]
 
 
-def test_each_robot_counts_the_rays_cast_for_it():
-    """A world's per-robot ray counts (the split's costs) add up to the rays its sensors cast."""
+def test_each_robot_counts_what_its_rays_cost():
+    """A world's per-robot ray costs (the split's) add up to the rays its sensors cast, an
+    occlusion ray counted as ``OCCLUSION_RAY_COST`` IR rays."""
     programs = ramped_half_and_half(np.random.default_rng(5), 12)
     seeds = [np.random.SeedSequence(4, spawn_key=(i,)) for i in range(12)]
-    life = Life(load_arena("office"), steps=200)
+    life = Life(load_arena("open"), steps=200)   # a start where some cast occlusion rays
     cast = kept_world(life.arena, 12, True).sensors.ray_hits
-    before = sum(c for c, _ in cast.values())
-    res = evaluate(programs, DET, life, (0.5, 0.5, 0), seeds)
-    assert res.rays.sum() == sum(c for c, _ in cast.values()) - before > 0
-    alone = evaluate(programs[3:4], DET, life, (0.5, 0.5, 0), seeds[3:4])
-    assert alone.rays[0] == res.rays[3]
+    before = cast["IR"][0], cast["occlusion"][0]
+    res = evaluate(programs, DET, life, (0.3, 0.3, 45), seeds)
+    ir, occlusion = cast["IR"][0] - before[0], cast["occlusion"][0] - before[1]
+    assert ir > 0 and occlusion > 0
+    assert res.ray_cost.sum() == ir + OCCLUSION_RAY_COST * occlusion
+    for i in range(12):   # each robot's own, whoever shares its world
+        alone = evaluate(programs[i:i + 1], DET, life, (0.3, 0.3, 45), seeds[i:i + 1])
+        assert alone.ray_cost[0] == res.ray_cost[i]
 
 
 def test_start_poses_are_free_and_seeded():

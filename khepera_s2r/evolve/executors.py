@@ -16,8 +16,8 @@ from ..errors import LinkError, SetupError
 from .fitness import Results, evaluate
 
 
-# What a robot-step costs besides its rays, in rays (a ray about 1.6 to 2.5 us, the rest of a
-# robot-step about 3 to 4 us: measured on the development machines)
+# What a robot-step costs besides its rays, in IR rays (a ray about 1.6 to 2.5 us, the rest of
+# a robot-step about 3 to 4 us: measured on the development machines)
 STEP_IN_RAYS = 1.5
 
 
@@ -37,10 +37,10 @@ def parts(n: int, k: int, costs=None) -> list[np.ndarray]:
     return [np.sort(np.array(p, dtype=int)) for p in out]
 
 
-def expected_costs(rays: np.ndarray, steps: int) -> np.ndarray:
-    """Each robot's cost, in rays, in an evaluation like the one that cast ``rays`` (N,) in
-    ``steps`` steps a robot: its rays plus the rest of its steps."""
-    return np.asarray(rays, float) + STEP_IN_RAYS * steps
+def expected_costs(ray_cost: np.ndarray, steps: int) -> np.ndarray:
+    """Each robot's cost, in IR rays, in an evaluation like the one whose rays cost ``ray_cost``
+    (N,) in ``steps`` steps a robot (``Results.ray_cost``): its rays plus the rest of its steps."""
+    return np.asarray(ray_cost, float) + STEP_IN_RAYS * steps
 
 
 def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
@@ -59,7 +59,7 @@ def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
                   np.zeros((n, life.steps + 1)) if track else None, np.zeros(n, np.int64))
     for p, f in zip(split, futures):
         r = f.result()
-        out.hits[p], out.collisions[p], out.fitness[p], out.rays[p] = r.hits, r.collisions, r.fitness, r.rays
+        out.hits[p], out.collisions[p], out.fitness[p], out.ray_cost[p] = r.hits, r.collisions, r.fitness, r.ray_cost
         if track:
             out.distance[p] = r.distance
             if r.first_hit is None:   # a task without lamp hits

@@ -37,7 +37,7 @@ class Results:
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses
     first_hit: np.ndarray | None = None    # (N,) step of the first hit, -1 for none (track=True)
     distance: np.ndarray | None = None     # (N, steps + 1) to the nearest lit lamp (track=True)
-    rays: np.ndarray | None = None         # (N,) rays cast for each robot's readings: its cost
+    ray_cost: np.ndarray | None = None     # (N,) what each robot's rays cost, in IR rays
 
 
 _local = threading.local()   # worlds kept between calls, per thread (Dask may run several)
@@ -96,4 +96,4 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     return Results(task.score.copy(), world.collisions.copy(),
                    task.fitness(world.collisions, life.steps),
                    {i: paths[k] for k, i in enumerate(rec)},
-                   first if lamp_hits else None, dist if track else None, world.rays_cast.copy())
+                   first if lamp_hits else None, dist if track else None, world.ray_cost.copy())

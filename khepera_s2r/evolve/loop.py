@@ -273,7 +273,7 @@ class Evolution:
         origins: list[int] = []
         self.population = next_generation(ranked, s, g, origins)
         # a child is expected to cost what its first parent cost: the workers' shares by it
-        self.costs = expected_costs(res.rays, s.steps)[order][origins]
+        self.costs = expected_costs(res.ray_cost, s.steps)[order][origins]
         self.generation = g + 1
         self.checkpoint()
         return row
@@ -288,7 +288,7 @@ class Evolution:
             return parts[0]
         return Results(*(np.mean([getattr(r, k) for r in parts], axis=0)
                          for k in ("hits", "collisions", "fitness")),
-                       rays=np.mean([r.rays for r in parts], axis=0))
+                       ray_cost=np.mean([r.ray_cost for r in parts], axis=0))
 
     def checkpoint(self) -> None:
         data = {"format": "khepera-s2r.checkpoint", "settings": asdict(self.settings),

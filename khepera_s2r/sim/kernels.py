@@ -81,11 +81,11 @@ def _may_hit(x0, y0, dx, dy, cx, cy, d, nx, ny, range_m, margin, width_m, height
 @jit
 def ir_rays(k_n, spose, near, centre, sd, rows, cull, offsets, height_m, range_m, margin,
             width_m, height_area_m, n_walls, n_boxes, reach_m, box_margin, circles, circle_reach2,
-            index, frm, to, cast):
+            index, frm, to, cost):
     """The IR rays to cast, of the sensors (first k_n of spose (3, ., 8): x, y, heading) of
     robots centred at ``centre`` (2, .), each ray turned by its offset: the (robot, sensor, ray)
     of each in ``index`` and its ends in frm, to (first places of (K x 8 x rays, 3) buffers) at
-    the sensors' height, each counted in ``cast`` (N,) at its robot's row; returns how many.
+    the sensors' height, each added to ``cost`` (N,) at its robot's row; returns how many.
     With ``cull``, only rays of the robots flagged ``near`` that can hit a solid, by a
     conservative 2-D test, given the centres' signed distances and normals ``sd`` (3, ., M),
     robot k's in row rows[k]:
@@ -120,7 +120,7 @@ def ir_rays(k_n, spose, near, centre, sd, rows, cull, offsets, height_m, range_m
                 index[m, 0], index[m, 1], index[m, 2] = k, s, r
                 frm[m, 0], frm[m, 1], frm[m, 2] = x0, y0, height_m
                 to[m, 0], to[m, 1], to[m, 2] = x0 + range_m * dx, y0 + range_m * dy, height_m
-                cast[rows[k]] += 1
+                cost[rows[k]] += 1
                 m += 1
     return m
 
@@ -464,15 +464,16 @@ def light_rays(k_n, near, index, frac, rows, clean, spose, centre, cull, range_m
                curve_value, weights, lamp_xy, point_xyz, point_z2, win_heading, half, core2,
                lamp_gain, point_gain, win_gain, shadows, shadow, cell, lamp_r, width_m, height_m,
                height_ray_m, ray_margin, sure_margin, robot_margin, box_c, box_h, box_cos,
-               box_sin, circles, skip, cast, terms, lines, legs, order, frm, to, counts):
+               box_sin, circles, skip, occlusion_cost, cost, terms, lines, legs, order, frm,
+               to, counts):
     """What lies between the IR casts and the occlusion casts of a read of the robots
     rows[:k_n], their sensors and centres in spose and centre (``ir_rays``), the IR rays'
     ``index`` and hit fractions ``frac``: their proximity values (``ir_values``) into clean[0] (N, 8),
     each light source's irradiance (``light_cosines``, ``light_terms``) into terms (K, 8,
     sources), and, when ``shadows`` (a lamp can be hidden somewhere), the lines from a sensor
     to a lamp (``lamp_lines``) and their occlusion rays (``occlusion_rays``) into the buffers
-    that follow, the rays to cast counted in ``cast`` (N,) at their robot's row. Returns the IR
-    rays that hit, the lines, and the lines given a group."""
+    that follow, each ray to cast adding ``occlusion_cost`` (IR rays) to ``cost`` (N,) at its
+    robot's row. Returns the IR rays that hit, the lines, and the lines given a group."""
     n = k_n
     sx, sy, sth, cx, cy = spose[0, :n], spose[1, :n], spose[2, :n], centre[0, :n], centre[1, :n]
     values = ir_values(n, near, cull, index[:frac.size], frac, range_m, curve_m, curve_value,
@@ -494,7 +495,7 @@ def light_rays(k_n, near, index, frac, rows, clean, spose, centre, cull, range_m
                            sure_margin, robot_margin, box_c, box_h, box_cos, box_sin, circles,
                            skip, order, frm, to, counts)
     for q in range(counts[0], total):   # those that surely cross a post are not cast
-        cast[rows[lines[0, order[q]]]] += 1
+        cost[rows[lines[0, order[q]]]] += occlusion_cost
     return hits, m, total
 
 

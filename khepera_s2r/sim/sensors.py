@@ -31,6 +31,9 @@ CULL_MARGIN_ROUND_M = 3e-3
 # less this of the centre, both ends beyond the radius plus this (Bullet's casts stray by under
 # 1 mm across a cylinder, and only outwards: measured; boxes' corners it rounds).
 SURE_MARGIN_M = 1e-4
+# What an occlusion ray costs PyBullet, in IR rays: it runs up to a metre, often grazing a post
+# (about 23 us against 2 us, measured on the final population of the paper's run)
+OCCLUSION_RAY_COST = 10
 
 
 def cast_rays(client: int, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
@@ -146,15 +149,15 @@ class Sensors:
         self.shadow_clients = []
 
     # -- one frame -----------------------------------------------------------------------------
-    def update(self, clean, k, rows, spose, centre, near, sd, u, cast):
+    def update(self, clean, k, rows, spose, centre, near, sd, u, cost):
         """Model the sensors of the first k robots ``rows`` of a batch of N: sensors at spose
         (3, ., 8) (x, y, heading), centres at ``centre`` (2, .); only those flagged ``near`` can
         be within range of a solid. ``sd`` (3, N, M): the centres' signed distances and normals
         to the solids (valid for the near ones). Their noise-free proximity and light values go
         to ``clean`` (2, N, 8); returns the integer frames of all N robots from clean: proximity
         (N, 8) in 0..1023 and light (N, 8) in 0..525, with multiplicative noise from uniform
-        [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None. The
-        rays cast are counted in ``cast`` (N,), per robot.
+        [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None. What
+        the rays cast cost PyBullet is added to ``cost`` (N,), per robot, in IR rays.
 
         Light: the irradiance in lamp units is the ambient light, then the lamps (those hidden
         behind a solid put out), the point lights and the windows, each through the angular
@@ -162,10 +165,11 @@ class Sensors:
         if k > self._room:
             self._buffers(k)
         _, frm, to = self._ray_buf
-        m = ir_rays(k, spose, near, centre, sd, rows, self.cull, *self._ir, *self._ray_buf, cast)
+        m = ir_rays(k, spose, near, centre, sd, rows, self.cull, *self._ir, *self._ray_buf, cost)
         frac = cast_rays(self.client, frm[:m], to[:m]) if m else self._no_rays
         hits, _, cast = light_rays(k, near, self._ray_buf[0], frac, rows, clean, spose, centre,
-                                   self.cull, *self._light, cast, *self._light_buf)
+                                   self.cull, *self._light, OCCLUSION_RAY_COST, cost,
+                                   *self._light_buf)
         self._count("IR", m, hits)
         noisy = self.noise and u is not None
         out = np.empty((2, clean.shape[1], 8), np.int64)

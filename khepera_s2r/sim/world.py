@@ -134,7 +134,7 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
-        self.rays_cast = np.zeros(self.n, np.int64)   # per robot: what its readings cost
+        self.ray_cost = np.zeros(self.n, np.int64)   # per robot, in IR rays (``Sensors.update``)
         m = len(self.geo.box_c) + len(self.geo.circ)
         self._sd_at, self._sd = np.full((self.n, 2), np.nan), np.zeros((3, self.n, m))
         if self.mode == "dynamic":
@@ -178,7 +178,7 @@ class World:
             self._sd[0, g], self._sd[1, g], self._sd[2, g] = self.geo.signed_distance(cx, cy)
             self._sd_at[g, 0], self._sd_at[g, 1] = cx, cy
         return self.sensors.update(self._clean, k, w.moved, w.spose, w.centre, w.near, self._sd, u,
-                                   self.rays_cast)
+                                   self.ray_cost)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
