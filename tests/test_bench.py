@@ -77,7 +77,7 @@ def test_profile_accounts_for_the_whole_batch():
     rows = dict(profile_batch(progs, DET, ARENA, (0.1, 0.5, 180.0), 40, 8))
     assert rows["IR ray casts (PyBullet rayTestBatch)"] > 0   # it starts facing a wall
     assert all(t >= 0 for label, t in rows.items() if label != "Python around it (evaluate loop, the rest)")
-    assert len(rows) == 12
+    assert len(rows) == 11   # the rows of PROFILE_ROWS, set-up once, and the rest
 
 
 def test_ray_counts_cast_and_hit():
