@@ -441,7 +441,7 @@ def _advance(states, masks, next_state, state_action):
 
 @jit
 def _act(states, masks, next_state, state_action, u, speeds, rm, c, out):
-    for k in range(states.shape[0]):
-        states[k] = next_state[states[k], masks[k]]
+    codes = _advance(states, masks, next_state, state_action)
+    for k in range(codes.shape[0]):
         for side in range(2):
-            out[k, side] = _speed(state_action[states[k]], u[k, side], speeds, rm, c, side)
+            out[k, side] = _speed(codes[k], u[k, side], speeds, rm, c, side)

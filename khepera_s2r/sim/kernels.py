@@ -474,7 +474,7 @@ def light_rays(k_n, near, index, frac, rows, clean, spose, centre, cull, range_m
     to a lamp (``lamp_lines``) and their occlusion rays (``occlusion_rays``) into the buffers
     that follow, each ray to cast adding ``occlusion_cost`` (IR rays) to ``cost`` (N,) at its
     robot's row. Returns the IR rays that hit, the lines, and the lines given a group."""
-    n = k_n
+    n = k_n   # the robots modelled
     sx, sy, sth, cx, cy = spose[0, :n], spose[1, :n], spose[2, :n], centre[0, :n], centre[1, :n]
     values = ir_values(n, near, cull, index[:frac.size], frac, range_m, curve_m, curve_value,
                        weights)
@@ -723,9 +723,9 @@ def move(x, y, th, cmd, factor, unit, wheel_base, dt, piece_m, travel, clearance
          contact, was, collisions, onset, fw, iw, legs, dist):
     """One kinematic move of dt under the held commands: the speeds (``velocities``), then
     piece by piece along the arc (``piece_start``) the contacts of the robots that may touch a
-    solid (``push_free``); ``contact`` (N,) starts cleared, ``onset`` gets the contacts that
-    were not there before (``was``), counted into ``collisions``. fw (7, N) and iw (4, N) are
-    the world's buffers: v, w, x0, y0, chord, px, py and pieces, k, check, rows."""
+    solid (``push_free``); ``contact`` (N,) starts cleared; then the ``onsets`` since ``was``.
+    fw (7, N) and iw (4, N) are the world's buffers: v, w, x0, y0, chord, px, py and pieces, k,
+    check, rows."""
     v, w, x0, y0, chord, px, py = fw[0], fw[1], fw[2], fw[3], fw[4], fw[5], fw[6]
     pieces, k, check, rows = iw[0], iw[1], iw[2], iw[3]
     most = velocities(cmd, factor, unit, wheel_base, dt, piece_m, travel, True, v, w, pieces)
@@ -737,9 +737,7 @@ def move(x, y, th, cmd, factor, unit, wheel_base, dt, piece_m, travel, clearance
             push_free(m, nk, iterations, check, px, py, legs, dist, rows, box_c, box_h, box_cos,
                       box_sin, aligned, circles, radius_m, eps_m, contact, x, y, sd_at, sd,
                       clearance, k, x0, y0)
-    for j in range(onset.size):
-        onset[j] = contact[j] and not was[j]
-        collisions[j] += onset[j]
+    onsets(contact, was, collisions, onset)
 
 
 @jit
@@ -795,9 +793,8 @@ def settle(m, check, px, py, dist, radius_m, eps_m, x, y, sd_at, sd, clearance, 
 
 
 @jit
-def onsets(contact, was, collisions):
-    """Contact that began this step (N,), counted into ``collisions``."""
-    onset = contact & ~was
+def onsets(contact, was, collisions, onset):
+    """Contact that began this step into ``onset`` (N,), counted into ``collisions``."""
     for k in range(onset.size):
+        onset[k] = contact[k] and not was[k]
         collisions[k] += onset[k]
-    return onset

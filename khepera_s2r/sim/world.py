@@ -189,9 +189,9 @@ class World:
     def advance(self, dt: float) -> Events:
         """Let dt seconds pass with the held commands; returns this step's events."""
         pr, w = self.pr, self._work
-        was = self.contact
+        was, onset = self.contact, np.empty(self.n, bool)
         if self.mode == "kinematic":   # along the exact arc, the encoders counting wheel turns
-            self.contact, onset = np.zeros(self.n, bool), np.empty(self.n, bool)
+            self.contact = np.zeros(self.n, bool)
             move(self.x, self.y, self.th, self.cmd, self.factor, pr.speed_unit_m_s,
                  pr.wheel_base_m, dt, 0.5 * pr.radius_m, self.wheel_travel_m, self._clearance,
                  self.sense_m, *self._solids, pr.radius_m, CONTACT_EPS_M, PUSHES, self._sd_at,
@@ -200,7 +200,7 @@ class World:
             velocities(self.cmd, self.factor, pr.speed_unit_m_s, pr.wheel_base_m, dt,
                        0.5 * pr.radius_m, self.wheel_travel_m, False, w.v, w.w, w.pieces)
             self._advance_dynamic(w.v, w.w, dt)
-            onset = onsets(self.contact, was, self.collisions)
+            onsets(self.contact, was, self.collisions, onset)
         self.t_ns += int(round(dt * 1e9))
         self.events = Events(onset)
         return self.events
