@@ -3,8 +3,9 @@ as a ratio to the plain PyBullet loop a user would write first (one URDF robot p
 physics, one ray per IR sensor). Rows: that loop, the simulator's dynamic and kinematic modes on
 one robot, the batched kinematic world at each batch size asked for, the worker pool, and
 optionally a paper-scale evolution. All robots run the same programs (random ones, or a given
-population) under the default sensor models with noise. ``--profile`` shows where a batched
-step's time goes."""
+population) under the default sensor models with noise; each row the fastest of a few rounds
+that alternate the rows, and the evolution against the plain loop lived between its generations.
+``--profile`` shows where a batched step's time goes."""
 
 from __future__ import annotations
 
@@ -70,15 +71,16 @@ def load_programs(path: str | Path) -> list[Program]:
 
 # ---- the anchor: the plain PyBullet loop -------------------------------------------------------
 
-def plain_loop(programs, det, arena, pose, steps: int) -> int:
+def plain_loop(programs, det, arena, pose, steps: int, first: int = 0) -> int:
     """Move steps done by the loop a user writes first: per robot a PyBullet world with the
     URDF, physics at 100 Hz (10 steps per 0.1 s control period), one ``rayTest`` per IR sensor,
-    light by the inverse-square law from the lamps, the program walked by the tree interpreter."""
+    light by the inverse-square law from the lamps, the program walked by the tree interpreter.
+    Robot i of the list draws its wheel noise from seed ``first + i``."""
     pr = profile()
     lamps = [(lp.x_m, lp.y_m, lp.intensity) for lp in arena.lamps if lp.on]
     rng_m, z_wheel = pr.prox_range_m, pr.wheel_radius_m
     done = 0
-    for i, prog in enumerate(programs):
+    for i, prog in enumerate(programs, first):
         c = pb.connect(pb.DIRECT)
         try:
             build_bodies(arena, c)
@@ -166,8 +168,10 @@ def _cpu_evaluate(*args) -> float:
     return time.process_time() - t0
 
 
-# Rounds of the pool row: on a shared (virtual) machine the same work takes 25 % more or less
-# from one second to the next (measured), and the best of a few alternating rounds is steadier
+# Rounds of the table and of the pool row: on a shared (virtual) machine the same work takes a
+# quarter more or less from one second to the next, and twice as long for seconds to minutes at
+# a time (measured); the fastest of a few alternating rounds is steadier, and every row gets it
+TABLE_ROUNDS = 3
 POOL_ROUNDS = 5
 
 
@@ -288,17 +292,18 @@ def run_benchmark(args) -> dict:
     _batched(programs, det, arena, pose, 2, 2)
     warm_up(arena)
 
-    def row(name, fn, *a):
-        out[name], out[name + " (wall)"] = _timed(fn, *a)
-        print(f"  {name:<44} {out[name]:>9,.0f}  {out[name] / out['plain']:>6.1f}x")
-
-    print(f"  {'':<44} {'steps/s':>9}  {'ratio':>7}")
-    out["plain"], out["plain (wall)"] = _timed(plain_loop, single, det, arena, pose, steps)
-    print(f"  {'plain PyBullet loop (anchor)':<44} {out['plain']:>9,.0f}  {1:>6.1f}x")
-    row("dynamic mode, 1 robot", _single, single, det, arena, pose, steps, "dynamic")
-    row("kinematic, 1 robot", _single, single, det, arena, pose, steps, "kinematic")
-    for n in sizes:
-        row(f"kinematic, batch of {n}", _batched, programs, det, arena, pose, steps, n)
+    rows = [("plain", plain_loop, (single, det, arena, pose, steps)),
+            ("dynamic mode, 1 robot", _single, (single, det, arena, pose, steps, "dynamic")),
+            ("kinematic, 1 robot", _single, (single, det, arena, pose, steps, "kinematic"))]
+    rows += [(f"kinematic, batch of {n}", _batched, (programs, det, arena, pose, steps, n)) for n in sizes]
+    for _ in range(TABLE_ROUNDS):   # every row once a round; each keeps its fastest
+        for name, fn, a in rows:
+            for key, rate in zip((name, name + " (wall)"), _timed(fn, *a)):
+                out[key] = max(out.get(key, 0.0), rate)
+    print(f"  {'':<44} {'steps/s':>9}  {'ratio':>7}   (the fastest of {TABLE_ROUNDS} rounds)")
+    for name, _, _ in rows:
+        label = "plain PyBullet loop (anchor)" if name == "plain" else name
+        print(f"  {label:<44} {out[name]:>9,.0f}  {out[name] / out['plain']:>6.1f}x")
     ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
     if args.workers > 1:
         pool = _pool(programs, det, arena, pose, steps, ref, args.workers)
@@ -327,7 +332,8 @@ def run_benchmark(args) -> dict:
             for kind, (cast, hit) in rays.items()) + f"; {ir:.2f} us an IR ray")
         out["rays"] = rays
     if args.evolve:
-        out.update(_evolve(arena, det, args.workers, out["plain (wall)"], out["plain"]))
+        out.update(_evolve(arena, det, args.workers, out["plain (wall)"], out["plain"],
+                           (single, det, arena, pose, steps)))
     if getattr(args, "tracking", False):
         from .camera.bench import tracking_benchmark
         out["tracking_fps"] = tracking_benchmark()["frames_per_s"]
@@ -339,21 +345,49 @@ def _cpu_children() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float) -> dict:
-    """The default evolution end to end (results, pictures and log included), against the plain
-    loop's projected time for as many move steps: in wall time, and in CPU time (this process
-    and its workers), which a loaded machine does not distort."""
+# The evolution's anchor: one plain-loop life after every ANCHOR_EVERY-th generation, off the
+# evolution's clock. On a shared machine the same work runs up to twice as slow for seconds to
+# minutes at a time (measured), so an anchor timed only before a two-minute run may have met
+# another machine than the run did; lived throughout it, the anchor meets the same one.
+ANCHOR_EVERY = 5
+
+
+def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, anchor: tuple,
+            settings: Settings | None = None) -> dict:
+    """The default evolution end to end (results, pictures and log included) against the plain
+    loop's projected time for as many move steps: the plain loop of the table, and the one
+    lived between its generations (``anchor``: ``plain_loop``'s programs, detectors, arena, pose
+    and steps; its lives in turn). Wall time, and CPU time (this process and its workers)."""
     from .evolve.run import run
-    s = Settings()
+    s = settings or Settings()
     steps = s.population * s.generations * s.steps
+    single, *rest = anchor
+    lived = {"steps": 0, "wall": 0.0, "cpu": 0.0}
+
+    def between(evo):
+        g = evo.generation   # the next one: 1, 2, ...
+        if g % ANCHOR_EVERY == 0 or evo.done():
+            i = (g // ANCHOR_EVERY) % len(single)
+            w, c = time.perf_counter(), time.process_time()
+            lived["steps"] += plain_loop(single[i:i + 1], *rest, first=i)
+            lived["wall"] += time.perf_counter() - w
+            lived["cpu"] += time.process_time() - c
+
     with tempfile.TemporaryDirectory() as tmp:
         w, c, cc = time.perf_counter(), time.process_time(), _cpu_children()
-        champ = run(s, arena, det, Path(tmp) / "run", workers=workers, progress=True)
-        wall, cpu = time.perf_counter() - w, time.process_time() - c + _cpu_children() - cc
+        champ = run(s, arena, det, Path(tmp) / "run", workers=workers, progress=True, between=between)
+        wall = time.perf_counter() - w - lived["wall"]
+        cpu = time.process_time() - c + _cpu_children() - cc - lived["cpu"]
+    during, lives = lived["steps"] / lived["wall"], lived["steps"] // anchor[-1]
     print(f"paper-scale evolution ({s.population} x {s.generations} x {s.steps} = {steps:,} move steps, "
           f"{workers} workers): {wall:.0f} s wall, {cpu:.0f} s CPU, champion {champ['hits']} hits")
-    print(f"  the plain loop would take {steps / plain_wall:,.0f} s wall ({steps / plain_wall / 3600:.1f} h): "
+    print(f"  the plain loop, {lives} lives between its generations: "
+          f"{during:,.0f} steps/s, would take {steps / during:,.0f} s wall "
+          f"({steps / during / 3600:.1f} h): {steps / during / wall:.0f}x faster")
+    print(f"  the plain loop of the table (its fastest round) would take {steps / plain_wall:,.0f} s wall: "
           f"{steps / plain_wall / wall:.0f}x faster; {steps / plain_cpu:,.0f} s CPU: "
           f"{steps / plain_cpu / cpu:.0f}x less CPU")
-    return {"evolve_s": wall, "evolve_cpu_s": cpu, "evolve_vs_plain": steps / plain_wall / wall,
+    return {"evolve_s": wall, "evolve_cpu_s": cpu, "evolve_vs_plain": steps / during / wall,
+            "evolve_vs_plain_before": steps / plain_wall / wall, "evolve_plain_during": during,
+            "evolve_plain_lives": lives,
             "evolve_cpu_vs_plain": steps / plain_cpu / cpu}

@@ -90,3 +90,17 @@ def test_ray_counts_cast_and_hit():
 
 def test_the_plain_loop_lives_its_lives():
     assert plain_loop([Program.parse(PROGS[0])], DET, ARENA, (0.5, 0.5, 0.0), 20) > 0
+
+
+def test_the_evolution_lives_its_anchor_between_generations():
+    from khepera_s2r.bench import ANCHOR_EVERY, _evolve
+    from khepera_s2r.evolve.loop import Settings
+
+    progs = [Program.parse(p) for p in PROGS]
+    s = Settings(population=4, generations=ANCHOR_EVERY + 1, steps=15)
+    out = _evolve(ARENA, DET, 1, 1000.0, 1000.0, (progs, DET, ARENA, (0.5, 0.5, 0.0), 15), s)
+    # a life after generation ANCHOR_EVERY and one after the last, off the evolution's clock
+    assert out["evolve_plain_lives"] == 2 and out["evolve_plain_during"] > 0 and out["evolve_s"] > 0
+    assert out["evolve_vs_plain"] == pytest.approx(4 * (ANCHOR_EVERY + 1) * 15 / out["evolve_plain_during"]
+                                                   / out["evolve_s"])
+

@@ -32,7 +32,10 @@ HELD_OUT_TRIALS = 20
 
 
 def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, workers: int = 1,
-        scheduler: str | None = None, resume: bool = False, progress: bool = True) -> dict:
+        scheduler: str | None = None, resume: bool = False, progress: bool = True,
+        between=None) -> dict:
+    """``between(evo)``, if given, is called after each generation (the benchmark lives its anchor
+    there)."""
     out = Path(out)
     evo = Evolution(settings, arena, detectors, out)
     if resume:
@@ -59,6 +62,8 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
         while not evo.done():
             row = evo.step()
             _write_history(evo, out)
+            if between is not None:
+                between(evo)
             bar.update(1)
             bar.set_postfix_str(f"best {row.best_fitness:.3f} mean {row.mean_fitness:.3f} "
                                 f"hits {row.mean_hits:.1f}/{row.best_hits}")
