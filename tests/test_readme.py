@@ -81,7 +81,7 @@ def clone_copy(dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.parametrize("block", params())
+@pytest.mark.parametrize("block", list(params()))
 def test_a_readme_block_runs_as_written(tmp_path, block):
     """Exit 0, no traceback, and nothing left running: the block runs in its own session, and
     any process of it still alive after it ends is a failure (and is killed)."""
