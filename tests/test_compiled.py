@@ -15,16 +15,21 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_a_signal_during_compilation_is_delivered_after_it():
-    hold = _HoldSignals()
-    hold.on_start(None)
-    hold.on_start(None)                    # a kernel that compiles another
-    os.kill(os.getpid(), signal.SIGINT)
-    time.sleep(0.01)                       # nothing raised while held
-    hold.on_end(None)
-    with pytest.raises(KeyboardInterrupt):
+    # Python's own handler, whatever the shell gave: a background job starts with SIGINT ignored
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        hold = _HoldSignals()
+        hold.on_start(None)
+        hold.on_start(None)                    # a kernel that compiles another
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.01)                       # nothing raised while held
         hold.on_end(None)
-        time.sleep(0.01)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt):
+            hold.on_end(None)
+            time.sleep(0.01)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_ctrl_c_while_a_fresh_install_compiles(tmp_path):
