@@ -362,7 +362,7 @@ def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, ancho
     s = settings or Settings()
     steps = s.population * s.generations * s.steps
     single, *rest = anchor
-    lived = {"steps": 0, "wall": 0.0, "cpu": 0.0}
+    lived = {"lives": 0, "steps": 0, "wall": 0.0, "cpu": 0.0}
 
     def between(evo):
         g = evo.generation   # the next one: 1, 2, ...
@@ -370,6 +370,7 @@ def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, ancho
             i = (g // ANCHOR_EVERY) % len(single)
             w, c = time.perf_counter(), time.process_time()
             lived["steps"] += plain_loop(single[i:i + 1], *rest, first=i)
+            lived["lives"] += 1
             lived["wall"] += time.perf_counter() - w
             lived["cpu"] += time.process_time() - c
 
@@ -378,7 +379,7 @@ def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, ancho
         champ = run(s, arena, det, Path(tmp) / "run", workers=workers, progress=True, between=between)
         wall = time.perf_counter() - w - lived["wall"]
         cpu = time.process_time() - c + _cpu_children() - cc - lived["cpu"]
-    during, lives = lived["steps"] / lived["wall"], lived["steps"] // anchor[-1]
+    during, lives = lived["steps"] / lived["wall"], lived["lives"]
     print(f"paper-scale evolution ({s.population} x {s.generations} x {s.steps} = {steps:,} move steps, "
           f"{workers} workers): {wall:.0f} s wall, {cpu:.0f} s CPU, champion {champ['hits']} hits")
     print(f"  the plain loop, {lives} lives between its generations: "

@@ -103,4 +103,3 @@ def test_the_evolution_lives_its_anchor_between_generations():
     assert out["evolve_plain_lives"] == 2 and out["evolve_plain_during"] > 0 and out["evolve_s"] > 0
     assert out["evolve_vs_plain"] == pytest.approx(4 * (ANCHOR_EVERY + 1) * 15 / out["evolve_plain_during"]
                                                    / out["evolve_s"])
-
