@@ -420,10 +420,11 @@ def test_table_of_target_detection(rec, tmp_path):
             lines.append(f"| {name} | {label} | {off:.1%} | {east_:.1%} | {recall:.1%} |")
     print("\n" + "\n".join(lines))
     # ambient-only calibrations keep room light from firing a target detector where a threshold
-    # can (not by a bulb that looks like a lamp: desklamp, 3.6 % with the 2000-frame perceptrons)
-    assert all(v[0] <= 0.005 for (room, label), v in seen.items()
+    # can, under 1 % of the poses (docs/calibration.md: 0.2-0.5 %); not by a bulb that looks like
+    # a lamp (desklamp, 3.6 %)
+    assert all(v[0] < 0.01 for (room, label), v in seen.items()
                if label == "ambient 30 s" and room != "desklamp")
-    assert seen["desklamp", "ambient 40 s, a 4th spot by the desk lamp"][0] <= 0.005
+    assert seen["desklamp", "ambient 40 s, a 4th spot by the desk lamp"][0] < 0.01
     for key, figure in README_RECALL.items():   # the figures docs/calibration.md prints
         recall, n = seen[key][2], seen[key][3]
         assert abs(recall - figure) <= rate_tolerance(figure, n), (key, recall, figure, n)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import re
 import threading
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -34,6 +35,7 @@ ON_TARGET_PULSES = 0.5              # a position move is done when the counter r
 NOT_FOUND, MALFORMED = "Command not found", "Protocol error"  # z texts (the exact ones are unsure)
 # K's fields per wheel: (on target 0/1, mode, error in pulses). The real numbering is unsure.
 MODE_SPEED, MODE_POSITION, MODE_PWM = 0, 1, 2
+HEARD = 1 << 16    # commands remembered with the tick they were answered in
 
 _OVER_CAP_D = re.compile(rb"D,([+-]?[0-9]+),([+-]?[0-9]+)[\r\n]*")
 
@@ -56,6 +58,9 @@ class FakeKhepera:
         # Unit periods (10 ms) per tick: the pulses one wheel turns per tick at 1 speed unit.
         self._per_tick = pr.prox_refresh_s * pr.speed_unit_m_s / pr.pulse_m
         self.ticks = 0
+        # (tick, letter) of the last commands answered: whether the host kept the robot's time
+        # (each step's reads and drive in one tick) shows here, for a test to see.
+        self.heard: deque[tuple[int, str]] = deque(maxlen=HEARD)
         self.commands = 0                      # lines answered, z included
         self._frame = None                     # the last refreshed sensor frame, read lazily
         self.mode = MODE_SPEED
@@ -106,6 +111,7 @@ class FakeKhepera:
                 if m is None:
                     return protocol.format_reply("z", NOT_FOUND if e.kind == "unknown" else MALFORMED)
                 letter, args = "D", tuple(int(g) for g in m.groups())
+            self.heard.append((self.ticks, letter))
             return protocol.format_reply(letter, *self._handlers[letter](*args))
 
     # --- what the host can see without the line (tests, the CLI's summary) --------------------
