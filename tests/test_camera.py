@@ -362,7 +362,8 @@ def test_films_are_seeded(work, sim_log, setup):
 
 # --- the README's figures (minute-long films) ---------------------------------------------------
 
-WANDERER = "(IOF TR MF)"   # the hand-written avoider: with seed 1 it reaches every corner
+# The README's run: the hand-written avoider, which with seed 1 reaches every corner in 600 steps.
+AVOIDER = Path(merge_module.__file__).parents[1] / "control" / "programs" / "avoider.sexp"
 # README "Filming the real robot": set-up -> (tracked with camera.json, median mm, p95 mm,
 # median heading deg) as measured; the test allows 0.3 mm and 0.2 degrees on top.
 README_FIGURES = {("overhead", True): (0.32, 0.58, 0.29), ("hd", True): (0.28, 0.76, 0.19),
@@ -373,10 +374,8 @@ README_FIGURES = {("overhead", True): (0.32, 0.58, 0.29), ("hd", True): (0.28, 0
 @pytest.mark.slow
 @pytest.mark.parametrize("name, calibrated", list(README_FIGURES))
 def test_the_readme_tracking_figures(tmp_path, name, calibrated):
-    prog = tmp_path / "wanderer.sexp"
-    prog.write_text(WANDERER + "\n")
     sim = tmp_path / "sim.mcap"
-    assert cli("simulate", prog, "--steps", 600, "--seed", 1, "--log", sim).returncode == 0
+    assert cli("simulate", AVOIDER, "--steps", 600, "--seed", 1, "--log", sim).returncode == 0
     args = []
     if calibrated:
         board, cam = tmp_path / "chessboard.mp4", tmp_path / "camera.json"
