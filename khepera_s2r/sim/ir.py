@@ -17,8 +17,9 @@ from ..compiled import jit
 from ..robot import Profile
 from .geometry import Geometry
 
-# How near a solid a proximity ray must pass to be cast: Bullet's ray cast is exact to 1e-6 m on
-# an axis-aligned box, but stops up to about 1 mm short of a rotated box or a cylinder.
+# How near a solid a proximity ray must pass to be cast: Bullet's ray cast meets most of an
+# axis-aligned box's face to 1e-6 m (a few per cent of rays stop up to 1 mm short), and stops up
+# to about 1 mm short of a rotated box or a cylinder (tests/sim/test_rays.py holds both).
 CULL_MARGIN_M = 1e-4
 CULL_MARGIN_ROUND_M = 3e-3
 

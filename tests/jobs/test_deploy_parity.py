@@ -5,14 +5,15 @@ finds the steps that kept the fake's time, and the README's 20 s parity figures 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
-from deploy_helpers import FAST, PERIOD, POSE, SEED, step_times
+from deploy_helpers import FAST, PERIOD, POSE, SEED, run_cli, step_times
 from khepera_s2r.control.program import Program
 from khepera_s2r.fake.pty import PtyFakeRobot
 from khepera_s2r.fake.settings import FakeSettings
-from khepera_s2r.jobs.deploy import deploy
 from khepera_s2r.jobs.simulate import simulate
 from khepera_s2r.logbook.reader import read_log
 from khepera_s2r.logbook.writer import LogWriter
@@ -52,14 +53,21 @@ def parity(program, detectors, arena, seed, pose, seconds, tmp_path):
                        PERIOD, sim_log)
     simmed_steps = read_log(tmp_path / f"sim-{seed}.mcap").steps
     log_path = tmp_path / f"parity-{seed}.mcap"
+    (program_path := tmp_path / "program.sexp").write_text(str(program))
+    # The deploy runs in a process of its own, as a user runs it: in a thread beside the fake
+    # the two shared one interpreter lock, and a deploy holding it put the fake's ticks late.
     with PtyFakeRobot(FakeSettings(seed=seed, pose=pose, line_time=False)).start() as bot:
-        res = deploy(program, detectors, bot.path, FAST, seconds, PERIOD, log_path, {}, arena,
-                     seed, echo=lambda *_: None)
+        r = run_cli("deploy", program_path, "--port", bot.path, "--baud", FAST, "--seconds",
+                    seconds, "--period", PERIOD, "--arena", arena.name, "--seed", seed,
+                    "--log", log_path, timeout=seconds + 60)
         in_time = steps_in_time(list(bot.fake.heard))
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    end, overruns = re.search(r"deploy (.+?): \d+ steps, (\d+) period overruns", r.stdout).groups()
+    overruns = int(overruns)
     log = read_log(log_path)
     n = len(log.steps)
     # every period stepped but those a busy host overran
-    assert res["end"] == "finished" and n >= steps - 1 - res["overruns"]
+    assert end == "finished" and n >= steps - 1 - overruns
     # the steps before the host first lost the fake's time: an overrun, or reads or a drive
     # off the fake's ticks (from either on, the lives part)
     late = [e["t_ns"] for e in log.events if "period overrun" in e["text"]]
@@ -77,7 +85,7 @@ def parity(program, detectors, arena, seed, pose, seconds, tmp_path):
 
     return {"sim_hits": sim["hits"], "fake_hits": events(log.steps)[0],
             "sim_collisions": sim["collisions"], "fake_collisions": events(log.steps)[1],
-            "overruns": res["overruns"], "kept": kept, "kept_all": kept == n,
+            "overruns": overruns, "kept": kept, "kept_all": kept == n,
             "kept_same": events(simmed_steps[:kept]) == events(log.steps[:kept]),
             "gap_m": np.hypot(*(fake - simmed).T), "sensor_gap": max(sensed, default=0),
             "steps_before_touch": touch + 1, "steps_compared": compared,
@@ -133,7 +141,8 @@ def test_twenty_seconds_deployed_match_simulate(tmp_path, wall_follower, detecto
     # lives part. Of up to two lives the first that keeps the fake's time throughout (on an
     # idle machine, the first), else the one that keeps it longest; the README's figures are
     # held on a life that kept it throughout, and otherwise the lives up to the first step lost.
-    # (A third life was tried, and on CI's busy host none of the three kept it: it costs 20 s.)
+    # (With the deploy in a thread beside the fake none of three lives kept it on CI's host; in
+    # a process of its own, every life did on an idle machine.)
     lives = []
     for attempt in range(2):
         (life := tmp_path / str(attempt)).mkdir()
