@@ -53,6 +53,4 @@ def tracking_benchmark(seconds: float = 12.0) -> dict:
             cv2.setNumThreads(threads)
     n = len(tr.t_s)
     fps = n / wall
-    print(f"tracking, 640x480 video ({n} frames, {100 * tr.tracked.mean():.1f} % tracked), "
-          f"one core: {fps:,.0f} frames/s")
     return {"frames": n, "frames_per_s": fps, "tracked_fraction": float(np.mean(tr.tracked))}

@@ -29,8 +29,9 @@ def cmd_arena(args) -> None:
 
 def cmd_bench(args) -> None:
     from ..jobs import bench
+    # a run takes minutes: each part is printed as it is measured, which is ``bench.text``
     bench.run(args.steps, args.robots, args.programs, args.workers, args.profile, args.evolve,
-              args.tracking, args.log_reading)
+              args.tracking, args.log_reading, echo=print)
 
 
 def cmd_train(args) -> None:

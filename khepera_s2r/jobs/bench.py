@@ -90,8 +90,9 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
 
 def run(steps: int, robots: list[int], programs_file: str | None = None, workers: int = 2,
         profile: bool = False, evolve: bool = False, tracking: bool = False,
-        log_reading: bool = False) -> dict:
-    """Measure and print each row as it is measured (a run takes minutes); returns the rates."""
+        log_reading: bool = False, echo=lambda text: None) -> dict:
+    """Measure every part asked for; returns the figures, which ``text`` reads. A run takes
+    minutes, so each part's text is also handed to ``echo`` as soon as it is measured."""
     arena = load_arena("paper")
     det = load_detectors()
     root = np.random.SeedSequence(0)
@@ -103,11 +104,11 @@ def run(steps: int, robots: list[int], programs_file: str | None = None, workers
         programs = ramped_half_and_half(rng(root, 0), max(sizes))
         what = "random programs (ramped half-and-half)"
     pose = start_pose(arena, child(root, 1))
-    print(f"robot move steps per CPU second of one process (per wall second for the pool and "
-          f"evolution), {steps} steps per robot, {what}, default sensor models with noise; "
-          f"the first {min(N_SINGLE, len(programs))} programs for the single robots")
     single = programs[:N_SINGLE]
-    out = {}
+    ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
+    out = {"steps": steps, "programs": what, "single": len(single), "sizes": sizes, "ref": ref,
+           "workers": workers, "rates": {}}
+    echo(_about(out))
     # every row lived for two steps first: the kernels compiled (or loaded from numba's cache)
     # before any clock starts
     plain_loop(single[:1], det, arena, pose, 2)
@@ -122,55 +123,102 @@ def run(steps: int, robots: list[int], programs_file: str | None = None, workers
              (programs, det, arena, pose, max(1, round(steps * DYNAMIC_STEPS)), DYNAMIC_BATCH)),
             ("kinematic, 1 robot", simulator_loop, (single, det, arena, pose, steps, "kinematic"))]
     rows += [(f"kinematic, batch of {n}", batched_loop, (programs, det, arena, pose, steps, n)) for n in sizes]
+    rates, walls = out["rates"], {}
     for _ in range(TABLE_ROUNDS):   # every row once a round; each keeps its fastest
         for name, fn, a in rows:
-            for key, rate in zip((name, name + " (wall)"), _timed(fn, *a)):
-                out[key] = max(out.get(key, 0.0), rate)
-    print(f"  {'':<44} {'steps/s':>9}  {'ratio':>7}   (the fastest of {TABLE_ROUNDS} rounds)")
-    for name, _, _ in rows:
-        label = "plain PyBullet loop (anchor)" if name == "plain" else name
-        print(f"  {label:<44} {out[name]:>9,.0f}  {out[name] / out['plain']:>6.1f}x")
-    ref = 100 if 100 in sizes else sizes[0]   # the batch the pool and the profile use
+            cpu, wall = _timed(fn, *a)
+            rates[name], walls[name] = max(rates.get(name, 0.0), cpu), max(walls.get(name, 0.0), wall)
+    echo(_table(out))
     if workers > 1:
-        pool = _pool(programs, det, arena, pose, steps, ref, workers)
-        print(f"  pool, batch of {ref}, wall clock: one process {pool['one']:,.0f}, {workers} workers "
-              f"{pool['pool']:,.0f} steps/s: {pool['pool'] / pool['one']:.2f}x one")
-        print(f"    split by what the robots' rays cost in the previous evaluation; interleaved "
-              f"{pool['interleaved']:,.0f} steps/s: {pool['interleaved'] / pool['one']:.2f}x one")
-        print(f"    the workers' CPU per robot-step: {pool['cpu_ratio']:.2f}x one process's, so at most "
-              f"{workers / pool['cpu_ratio']:.2f}x one on {workers} free cores")
-        out["pool"] = pool
+        out["pool"] = _pool(programs, det, arena, pose, steps, ref, workers)
+        echo(_pool_text(out))
     if len(sizes) > 1:
-        per = [1e6 / out[f"kinematic, batch of {n}"] for n in sizes]
-        print("  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(sizes, per)))
+        echo(_scaling(out))
     if profile:
-        n = ref
-        print(f"where a batched step's time goes (batch of {n}, {steps} steps, cProfile, CPU time):")
-        rows = profile_batch(programs, det, arena, pose, steps, n)
-        total = sum(t for _, t in rows)
-        for label, t in rows:
-            print(f"  {label:<44} {t / (n * steps) * 1e6:>6.2f} us/robot-step  {100 * t / total:>5.1f} %")
-        out["profile"] = dict(rows)
-        rays = ray_counts(programs, det, arena, pose, steps, n)
-        ir = dict(rows)["IR ray casts (PyBullet rayTestBatch)"] / max(rays["IR"][0], 1) * 1e6
-        print("  rays per robot-step: " + ", ".join(
-            f"{kind} {cast / (n * steps):.2f} ({100 * hit / max(cast, 1):.0f} % hit)"
-            for kind, (cast, hit) in rays.items()) + f"; {ir:.2f} us an IR ray")
-        out["rays"] = rays
-        costs = ray_cast_costs(arena)
-        print(f"  an IR ray alone, {RAYS_A_CALL} a call: PyBullet {costs['bullet']:.2f} us, cast exactly "
-              f"(geometry.ray_fractions, not yet the simulator's) {costs['exact']:.2f} us: "
-              f"{costs['bullet'] / costs['exact']:.1f}x")
-        out["ray_cast_us"] = costs
+        out["profile"] = dict(profile_batch(programs, det, arena, pose, steps, ref))
+        out["rays"] = ray_counts(programs, det, arena, pose, steps, ref)
+        out["ray_cast_us"] = ray_cast_costs(arena)
+        echo(_profile_text(out))
     if evolve:
-        out.update(_evolve(arena, det, workers, out["plain (wall)"], out["plain"],
-                           (single, det, arena, pose, steps)))
+        out["evolve"] = _evolve(arena, det, workers, walls["plain"], rates["plain"],
+                                (single, det, arena, pose, steps))
+        echo(_evolve_text(out["evolve"]))
     if tracking:
         from ..camera.bench import tracking_benchmark
-        out["tracking_fps"] = tracking_benchmark()["frames_per_s"]
+        out["tracking"] = tracking_benchmark()
+        echo(_tracking_text(out["tracking"]))
     if log_reading:
-        out.update(time_log_reading())
+        out["log_reading"] = time_log_reading()
+        echo(_log_text(out["log_reading"]))
     return out
+
+
+def text(out: dict) -> str:
+    """Every part a ``run`` measured, as it was echoed."""
+    parts = [_about(out), _table(out)]
+    parts += [_pool_text(out)] if "pool" in out else []
+    parts += [_scaling(out)] if len(out["sizes"]) > 1 else []
+    parts += [_profile_text(out)] if "profile" in out else []
+    parts += [_evolve_text(out["evolve"])] if "evolve" in out else []
+    parts += [_tracking_text(out["tracking"])] if "tracking" in out else []
+    parts += [_log_text(out["log_reading"])] if "log_reading" in out else []
+    return "\n".join(parts)
+
+
+def _about(out: dict) -> str:
+    return (f"robot move steps per CPU second of one process (per wall second for the pool and "
+            f"evolution), {out['steps']} steps per robot, {out['programs']}, default sensor models "
+            f"with noise; the first {out['single']} programs for the single robots")
+
+
+def _table(out: dict) -> str:
+    rates = out["rates"]
+    lines = [f"  {'':<44} {'steps/s':>9}  {'ratio':>7}   (the fastest of {TABLE_ROUNDS} rounds)"]
+    for name, rate in rates.items():
+        label = "plain PyBullet loop (anchor)" if name == "plain" else name
+        lines.append(f"  {label:<44} {rate:>9,.0f}  {rate / rates['plain']:>6.1f}x")
+    return "\n".join(lines)
+
+
+def _pool_text(out: dict) -> str:
+    pool, workers = out["pool"], out["workers"]
+    return (f"  pool, batch of {out['ref']}, wall clock: one process {pool['one']:,.0f}, {workers} "
+            f"workers {pool['pool']:,.0f} steps/s: {pool['pool'] / pool['one']:.2f}x one\n"
+            f"    split by what the robots' rays cost in the previous evaluation; interleaved "
+            f"{pool['interleaved']:,.0f} steps/s: {pool['interleaved'] / pool['one']:.2f}x one\n"
+            f"    the workers' CPU per robot-step: {pool['cpu_ratio']:.2f}x one process's, so at "
+            f"most {workers / pool['cpu_ratio']:.2f}x one on {workers} free cores")
+
+
+def _scaling(out: dict) -> str:
+    per = [1e6 / out["rates"][f"kinematic, batch of {n}"] for n in out["sizes"]]
+    return "  cost per robot-step: " + ", ".join(f"{n}: {c:.1f} us" for n, c in zip(out["sizes"], per))
+
+
+def _profile_text(out: dict) -> str:
+    n, steps, rows, rays, costs = out["ref"], out["steps"], out["profile"], out["rays"], out["ray_cast_us"]
+    total = sum(rows.values())
+    lines = [f"where a batched step's time goes (batch of {n}, {steps} steps, cProfile, CPU time):"]
+    lines += [f"  {label:<44} {t / (n * steps) * 1e6:>6.2f} us/robot-step  {100 * t / total:>5.1f} %"
+              for label, t in rows.items()]
+    ir = rows["IR ray casts (PyBullet rayTestBatch)"] / max(rays["IR"][0], 1) * 1e6
+    lines.append("  rays per robot-step: " + ", ".join(
+        f"{kind} {cast / (n * steps):.2f} ({100 * hit / max(cast, 1):.0f} % hit)"
+        for kind, (cast, hit) in rays.items()) + f"; {ir:.2f} us an IR ray")
+    lines.append(f"  an IR ray alone, {RAYS_A_CALL} a call: PyBullet {costs['bullet']:.2f} us, cast "
+                 f"exactly (geometry.ray_fractions, not yet the simulator's) {costs['exact']:.2f} us: "
+                 f"{costs['bullet'] / costs['exact']:.1f}x")
+    return "\n".join(lines)
+
+
+def _tracking_text(t: dict) -> str:
+    return (f"tracking, 640x480 video ({t['frames']} frames, {100 * t['tracked_fraction']:.1f} % "
+            f"tracked), one core: {t['frames_per_s']:,.0f} frames/s")
+
+
+def _log_text(r: dict) -> str:
+    return (f"reading a log of {r['log_read_steps']:,} steps ({r['log_read_seconds']:,.0f} s at "
+            f"10 Hz): {r['log_read_s']:.2f} s")
 
 
 def time_log_reading(seconds: float = 3600.0) -> dict:
@@ -184,8 +232,7 @@ def time_log_reading(seconds: float = 3600.0) -> dict:
         t0 = time.perf_counter()
         log = read_log(path)
         elapsed = time.perf_counter() - t0
-    print(f"reading a log of {len(log.steps):,} steps ({seconds:,.0f} s at 10 Hz): {elapsed:.2f} s")
-    return {"log_read_s": elapsed, "log_read_steps": len(log.steps)}
+    return {"log_read_s": elapsed, "log_read_steps": len(log.steps), "log_read_seconds": seconds}
 
 
 def _cpu_children() -> float:
@@ -228,15 +275,24 @@ def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, ancho
         wall = time.perf_counter() - w - lived["wall"]
         cpu = time.process_time() - c + _cpu_children() - cc - lived["cpu"]
     during, lives = lived["steps"] / lived["wall"], lived["lives"]
-    print(f"paper-scale evolution ({s.population} x {s.generations} x {s.steps} = {steps:,} move steps, "
-          f"{workers} workers): {wall:.0f} s wall, {cpu:.0f} s CPU, champion {champ['hits']} hits")
-    print(f"  the plain loop, {lives} lives between its generations: "
-          f"{during:,.0f} steps/s, would take {steps / during:,.0f} s wall "
-          f"({steps / during / 3600:.1f} h): {steps / during / wall:.0f}x faster")
-    print(f"  the plain loop of the table (its fastest round) would take {steps / plain_wall:,.0f} s wall: "
-          f"{steps / plain_wall / wall:.0f}x faster; {steps / plain_cpu:,.0f} s CPU: "
-          f"{steps / plain_cpu / cpu:.0f}x less CPU")
     return {"evolve_s": wall, "evolve_cpu_s": cpu, "evolve_vs_plain": steps / during / wall,
             "evolve_vs_plain_before": steps / plain_wall / wall, "evolve_plain_during": during,
             "evolve_plain_lives": lives,
-            "evolve_cpu_vs_plain": steps / plain_cpu / cpu, "evolve_champion": champ["program"]}
+            "evolve_cpu_vs_plain": steps / plain_cpu / cpu, "evolve_champion": champ["program"],
+            "evolve_champion_hits": champ["hits"], "evolve_steps": steps, "evolve_workers": workers,
+            "evolve_plain_before_s": steps / plain_wall, "evolve_plain_cpu_s": steps / plain_cpu,
+            "evolve_shape": (s.population, s.generations, s.steps)}
+
+
+def _evolve_text(e: dict) -> str:
+    steps, wall, during = e["evolve_steps"], e["evolve_s"], e["evolve_plain_during"]
+    population, generations, life = e["evolve_shape"]
+    return (f"paper-scale evolution ({population} x {generations} x {life} = {steps:,} move steps, "
+            f"{e['evolve_workers']} workers): {wall:.0f} s wall, {e['evolve_cpu_s']:.0f} s CPU, "
+            f"champion {e['evolve_champion_hits']} hits\n"
+            f"  the plain loop, {e['evolve_plain_lives']} lives between its generations: "
+            f"{during:,.0f} steps/s, would take {steps / during:,.0f} s wall "
+            f"({steps / during / 3600:.1f} h): {e['evolve_vs_plain']:.0f}x faster\n"
+            f"  the plain loop of the table (its fastest round) would take "
+            f"{e['evolve_plain_before_s']:,.0f} s wall: {e['evolve_vs_plain_before']:.0f}x faster; "
+            f"{e['evolve_plain_cpu_s']:,.0f} s CPU: {e['evolve_cpu_vs_plain']:.0f}x less CPU")

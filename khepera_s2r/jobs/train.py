@@ -93,8 +93,8 @@ def sample_poses(arena, n: int, kind: str, rng: np.random.Generator) -> np.ndarr
             x, y = lp.x_m + d * math.cos(a), lp.y_m + d * math.sin(a)
         else:
             x, y = rng.uniform(r, arena.width_m - r), rng.uniform(r, arena.height_m - r)
-        sd = geo.signed_distance(np.array([x]), np.array([y]))[0].min()
-        if sd < r or (kind == "near-solid" and sd > r + OBSTACLE_RANGE_M * 1.5):
+        clearance = geo.signed_distance(np.array([x]), np.array([y]))[0].min()
+        if clearance < r or (kind == "near-solid" and clearance > r + OBSTACLE_RANGE_M * 1.5):
             continue
         poses.append((x, y, rng.uniform(-180, 180)))
     return np.array(poses)

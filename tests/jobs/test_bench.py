@@ -130,3 +130,15 @@ def test_log_reading_reads_every_step():
     from khepera_s2r.jobs.bench import time_log_reading
     out = time_log_reading(60.0)
     assert out["log_read_steps"] == 601 and out["log_read_s"] > 0
+
+
+def test_text_is_what_the_run_echoed_part_by_part(tmp_path):
+    from khepera_s2r.jobs.bench import run, text
+    programs = tmp_path / "programs.txt"
+    programs.write_text("\n".join(PROGS) + "\n")
+    echoed = []
+    out = run(10, [2, 3], str(programs), workers=1, profile=True, echo=echoed.append)
+    assert len(echoed) == 4 and text(out) == "\n".join(echoed)   # about, table, scaling, profile
+    assert list(out["rates"]) == ["plain", "dynamic mode, 1 robot", "dynamic mode, batch of 100",
+                                  "kinematic, 1 robot", "kinematic, batch of 2", "kinematic, batch of 3"]
+    assert "cost per robot-step: 2: " in text(out) and "us an IR ray" in text(out)
