@@ -75,7 +75,7 @@ def test_the_batched_evaluator_scores_a_task_as_the_single_robot_does(task):
                 runner.step(robot)
                 robot.wait(life.period_s)
             truth = robot.truth()
-            assert (truth.hits, truth.collisions) == (batch.hits[i], batch.collisions[i])
+            assert (truth.hits, truth.collisions) == (batch.score[i], batch.collisions[i])
             assert robot.task.fitness([truth.collisions], life.steps)[0] == batch.fitness[i]
     assert make_task(task, PAPER).name == task
 

@@ -51,22 +51,22 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
             far = r["start_distance"] >= FAR_START_M
             for i, (name, p) in enumerate(zip(names, programs)):
                 rows.append({"name": name + suffix, "program": str(p), "silenced": kind,
-                             "mean_hits": float(r["hits"][i].mean()),
+                             "mean_hits": float(r["score"][i].mean()),
                              "mean_collisions": float(r["collisions"][i].mean()),
                              "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
                                                                  else r["first_hit"][i], far, period_s),
-                             "hits": r["hits"][i].tolist(), "collisions": r["collisions"][i].tolist()})
+                             "hits": r["score"][i].tolist(), "collisions": r["collisions"][i].tolist()})
                 if far.any():
                     curves[name + suffix] = r["distance"][i, far].mean(axis=0)
             if not suffix and rand:
                 k = len(programs)
                 random_row = {"name": f"{n_random} random programs", "program": None, "silenced": None,
-                              "mean_hits": float(r["hits"][k:].mean()),
+                              "mean_hits": float(r["score"][k:].mean()),
                               "mean_collisions": float(r["collisions"][k:].mean()),
                               "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
                                                                  else r["first_hit"][k:].ravel(),
                                                                  np.tile(far, n_random), period_s),
-                              "best_random_mean_hits": float(r["hits"][k:].mean(axis=1).max())}
+                              "best_random_mean_hits": float(r["score"][k:].mean(axis=1).max())}
                 if far.any():
                     curves[random_row["name"]] = r["distance"][k:, far].mean(axis=(0, 1))
         if rand:

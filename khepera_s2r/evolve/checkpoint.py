@@ -41,7 +41,7 @@ class Generation:
     def of(cls, g: int, res: Results, programs: list[Program], seconds: float) -> "Generation":
         b = int(np.argsort(res.fitness, kind="stable")[0])
         return cls(g, float(res.fitness[b]), float(res.fitness.mean()), float(np.median(res.fitness)),
-                   float(res.hits.mean()), res.hits.max().item(), float(res.collisions.mean()),
+                   float(res.score.mean()), res.score.max().item(), float(res.collisions.mean()),
                    round(seconds, 3), b, str(programs[b]))
 
 

@@ -59,7 +59,7 @@ def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
                   np.zeros((n, life.steps + 1)) if track else None, np.zeros(n, np.int64))
     for p, f in zip(split, futures):
         r = f.result()
-        out.hits[p], out.collisions[p], out.fitness[p], out.ray_cost[p] = r.hits, r.collisions, r.fitness, r.ray_cost
+        out.score[p], out.collisions[p], out.fitness[p], out.ray_cost[p] = r.score, r.collisions, r.fitness, r.ray_cost
         if track:
             out.distance[p] = r.distance
             if r.first_hit is None:   # a task without lamp hits

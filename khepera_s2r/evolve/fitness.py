@@ -33,7 +33,7 @@ class Life:
 
 @dataclass
 class Results:
-    hits: np.ndarray           # the task's count: lamp hits, or cells visited for ``avoid``
+    score: np.ndarray          # the task's count: lamp hits, or cells visited for ``avoid``
     collisions: np.ndarray
     fitness: np.ndarray
     paths: dict[int, np.ndarray] = field(default_factory=dict)   # index -> (steps + 1, 3) poses

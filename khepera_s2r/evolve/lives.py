@@ -134,7 +134,7 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
     start's lamp distance."""
     lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
     n, trials = len(programs), len(lives)
-    out = {"hits": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int)}
+    out = {"score": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int)}
     if track:
         out.update(first_hit=np.zeros((n, trials), int), distance=np.zeros((n, trials, steps + 1)),
                    start_distance=np.zeros(trials))
@@ -149,7 +149,7 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
                                   workers, track=track)
         for j, k in enumerate(ks):
             part = slice(j * n, (j + 1) * n)
-            out["hits"][:, k], out["collisions"][:, k] = res.hits[part], res.collisions[part]
+            out["score"][:, k], out["collisions"][:, k] = res.score[part], res.collisions[part]
             if track:
                 out["distance"][:, k] = res.distance[part]
                 if res.first_hit is None:   # a task without lamp hits

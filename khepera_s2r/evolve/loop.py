@@ -128,7 +128,7 @@ class Evolution:
         if len(parts) == 1:
             return parts[0]
         return Results(*(np.mean([getattr(r, k) for r in parts], axis=0)
-                         for k in ("hits", "collisions", "fitness")),
+                         for k in ("score", "collisions", "fitness")),
                        ray_cost=np.mean([r.ray_cost for r in parts], axis=0))
 
     def checkpoint(self) -> None:
@@ -157,12 +157,12 @@ class Evolution:
         val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
                      s.period_s, self.executor, self.workers, task=s.task,
                      lives=validation_lives(s.seed, self.arena))
-        f = fitness(val["collisions"], val["hits"], s.steps).mean(axis=1)
+        f = fitness(val["collisions"], val["score"], s.steps).mean(axis=1)
         b = int(np.argsort(f, kind="stable")[0])
         return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": float(f[b]),
-                          "mean_hits": float(val["hits"][b].mean()),
+                          "mean_hits": float(val["score"][b].mean()),
                           "mean_collisions": float(val["collisions"][b].mean()),
-                          "candidate_mean_hits": val["hits"].mean(axis=1).round(3).tolist()}
+                          "candidate_mean_hits": val["score"].mean(axis=1).round(3).tolist()}
 
     def room(self, g: int) -> Arena:
         """The arena (lamp layout) of generation g's first trial."""

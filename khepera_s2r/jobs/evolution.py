@@ -119,12 +119,12 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
         "fitness": last.best_fitness, "generation": last.generation, "settings": asdict(s), "arena": evo.arena.describe(),
         "perceptrons": evo.detectors.to_json(),
         "task": s.task,
-        "held_out": {"trials": HELD_OUT_TRIALS, f"mean_{score}": float(held["hits"].mean()),
+        "held_out": {"trials": HELD_OUT_TRIALS, f"mean_{score}": float(held["score"].mean()),
                      "mean_collisions": float(held["collisions"].mean())},
     }
     if validation is None:
         res = evo.replay(len(evo.history) - 1)   # its life in the last generation, re-lived
-        champion[score], champion["collisions"] = int(res.hits[0]), int(res.collisions[0])
+        champion[score], champion["collisions"] = int(res.score[0]), int(res.collisions[0])
     else:   # fitness, hits and collisions: its mean over the validation layouts
         champion.update(fitness=validation["fitness"], hits=validation["mean_hits"],
                         collisions=validation["mean_collisions"], validation=validation)
@@ -171,7 +171,7 @@ def _plots(evo: Evolution, out: Path) -> None:
         ax.plot(*path[0, :2], "o", color="green", label="start")
         ax.plot(*path[-1, :2], "s", color="red", label="end")
         ax.set_aspect("equal")
-        ax.set_title(f"generation {g}: {int(res.hits[0])} hits, {int(res.collisions[0])} collisions",
+        ax.set_title(f"generation {g}: {int(res.score[0])} hits, {int(res.collisions[0])} collisions",
                      fontsize=9)
     fig.suptitle("Best of the first, a middle and the last generation")
     fig.tight_layout(rect=(0, 0.1, 1, 1))

@@ -94,11 +94,11 @@ def test_the_validation_score_is_the_best_candidates(tmp_path):
     s = evo.settings
     again = assess(cands, DET, ARENA, s.steps, s.seed, VALIDATION_TRIALS, s.period_s,
                    lives=validation_lives(s.seed, ARENA))
-    f = fitness(again["collisions"], again["hits"], s.steps).mean(axis=1)
+    f = fitness(again["collisions"], again["score"], s.steps).mean(axis=1)
     best = int(np.argmin(f))
     assert champ == cands[best] and val["fitness"] == f[best] == f.min()
-    assert val["mean_hits"] == again["hits"][best].mean()
-    assert val["candidate_mean_hits"] == again["hits"].mean(axis=1).round(3).tolist()
+    assert val["mean_hits"] == again["score"][best].mean()
+    assert val["candidate_mean_hits"] == again["score"].mean(axis=1).round(3).tolist()
 
 
 def test_silenced_targets_make_an_itx_program_its_else_leaf():
@@ -223,6 +223,6 @@ def test_assess_batches_the_trials_of_one_arena_bit_for_bit():
     got = assess(progs, DET, ARENA, 150, 2, trials=3, track=True)
     for k, (pose, ss) in enumerate(held_out_trials(2, ARENA, 3)):
         one = evaluate(progs, DET, Life(ARENA, 150), pose, [ss, ss], track=True)
-        assert list(got["hits"][:, k]) == list(one.hits)
+        assert list(got["score"][:, k]) == list(one.score)
         assert list(got["collisions"][:, k]) == list(one.collisions)
         assert np.array_equal(got["distance"][:, k], one.distance)

@@ -59,7 +59,7 @@ def test_batched_evaluator_equals_runner_on_single_robots():
             runner.step(robot)
             robot.wait(life.period_s)
             path.append(robot.pose)
-        assert (robot.hits, robot.collisions) == (batch.hits[i], batch.collisions[i])
+        assert (robot.hits, robot.collisions) == (batch.score[i], batch.collisions[i])
         assert np.array_equal(np.array(path), batch.paths[i])
 
 
@@ -73,7 +73,7 @@ def test_split_over_workers_changes_nothing():
         two = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 3)
         by_cost = evaluate_population(programs, DET, life, (0.5, 0.5, 0), seeds, pool, 2, costs=costs)
     for r in (two, by_cost):
-        assert np.array_equal(one.fitness, r.fitness) and np.array_equal(one.hits, r.hits)
+        assert np.array_equal(one.fitness, r.fitness) and np.array_equal(one.score, r.score)
         assert np.array_equal(one.ray_cost, r.ray_cost) and np.array_equal(one.collisions, r.collisions)
 
 

@@ -71,7 +71,7 @@ def test_a_dynamic_assessment_lives_what_simulate_lives():
     res = evaluate([prog, prog], det, Life(lives[0][0], 80, mode="dynamic"),
                    np.array([lives[0][1], lives[0][1]]), [lives[0][2], lives[0][2]], record=(1,))
     one = simulate(prog, det, lives[0][0], lives[0][1], lives[0][2], 80, mode="dynamic")
-    assert res.hits.tolist() == [one["hits"]] * 2 and res.collisions.tolist() == [one["collisions"]] * 2
+    assert res.score.tolist() == [one["hits"]] * 2 and res.collisions.tolist() == [one["collisions"]] * 2
     assert np.array_equal(res.paths[1][:, :2], one["path"][:, :2])
 
 

@@ -24,7 +24,7 @@ from simulated_recordings import (BEARING_DEG, BRIGHT_ROOMS, CHAMPION_PERCEPTRON
 # ---- what it does to hits -------------------------------------------------------------------------
 
 def _hits(program, det, room, steps, trials):
-    return assess([program], det, room, steps, seed=0, trials=trials)["hits"].mean()
+    return assess([program], det, room, steps, seed=0, trials=trials)["score"].mean()
 
 
 def test_calibrated_champion_gets_clearly_more_hits_in_the_window_room(rec, tmp_path):
@@ -76,7 +76,7 @@ def test_table_of_hits_paper_uncalibrated_calibrated(rec, tmp_path, figures):
     trials = {}
 
     def hits(det, room, key):
-        trials[key] = assess([programs[n] for n in names], det, load_arena(room), 2000, 0, 20)["hits"]
+        trials[key] = assess([programs[n] for n in names], det, load_arena(room), 2000, 0, 20)["score"]
         return trials[key].mean(axis=1)
 
     own = Detectors.load(CHAMPION_PERCEPTRONS)   # the perceptrons the champion was evolved with

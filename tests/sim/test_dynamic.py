@@ -123,7 +123,7 @@ def test_an_evaluation_lives_its_dynamic_lives_in_one_world_as_alone():
     for k in range(5):
         one = evaluate(progs[k:k + 1], det, life, poses[k:k + 1], seeds[k:k + 1], record=(0,) if k == 3 else (),
                        track=True)
-        assert (res.hits[k], res.collisions[k], res.fitness[k]) == (one.hits[0], one.collisions[0], one.fitness[0])
+        assert (res.score[k], res.collisions[k], res.fitness[k]) == (one.score[0], one.collisions[0], one.fitness[0])
         assert np.array_equal(res.distance[k], one.distance[0], equal_nan=True)
         if k == 3:
             assert np.array_equal(res.paths[3], one.paths[0])
