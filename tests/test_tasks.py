@@ -113,13 +113,13 @@ def test_the_evolved_avoider_beats_the_hand_written_one_and_random_programs(cli,
     assert a.returncode == 0, a.stderr
     rows = json.loads(a.stdout)["rows"]
     got = {"champion": rows[0], "avoider": rows[1], "random": rows[2]}
-    fitness = {k: (2 * v["mean_collisions"] + 100 - v["mean_hits"]) / 100 for k, v in got.items()}
+    fitness = {k: (2 * v["mean_collisions"] + 100 - v["mean_cells"]) / 100 for k, v in got.items()}
     for name, (cells, collisions, f) in AVOID_README.items():
-        figures.check(f"{name}, mean cells", got[name]["mean_hits"], cells, 1.0)
+        figures.check(f"{name}, mean cells", got[name]["mean_cells"], cells, 1.0)
         figures.check(f"{name}, mean collisions", got[name]["mean_collisions"], collisions, 0.5)
         figures.check(f"{name}, fitness", fitness[name], f, 0.02, ".3f")
     assert fitness["champion"] < fitness["avoider"] < fitness["random"]
-    assert got["champion"]["mean_hits"] >= 5 * got["random"]["mean_hits"]
+    assert got["champion"]["mean_cells"] >= 5 * got["random"]["mean_cells"]
     figures.done()
 
 

@@ -41,6 +41,7 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
     variants = [(None, detectors)] + [(kind, detectors.silenced(kind)) for kind in silence]
     curves = {}
     rows = []
+    score = TASKS[task].score_name   # rows name the task's count by its own name: hits, cells
     try:
         r = None
         for kind, det in variants:
@@ -51,22 +52,22 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
             far = r["start_distance"] >= FAR_START_M
             for i, (name, p) in enumerate(zip(names, programs)):
                 rows.append({"name": name + suffix, "program": str(p), "silenced": kind,
-                             "mean_hits": float(r["score"][i].mean()),
+                             f"mean_{score}": float(r["score"][i].mean()),
                              "mean_collisions": float(r["collisions"][i].mean()),
                              "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
                                                                  else r["first_hit"][i], far, period_s),
-                             "hits": r["score"][i].tolist(), "collisions": r["collisions"][i].tolist()})
+                             score: r["score"][i].tolist(), "collisions": r["collisions"][i].tolist()})
                 if far.any():
                     curves[name + suffix] = r["distance"][i, far].mean(axis=0)
             if not suffix and rand:
                 k = len(programs)
                 random_row = {"name": f"{n_random} random programs", "program": None, "silenced": None,
-                              "mean_hits": float(r["score"][k:].mean()),
+                              f"mean_{score}": float(r["score"][k:].mean()),
                               "mean_collisions": float(r["collisions"][k:].mean()),
                               "median_first_hit_s": _first_hit_s(None if r["first_hit"] is None
                                                                  else r["first_hit"][k:].ravel(),
                                                                  np.tile(far, n_random), period_s),
-                              "best_random_mean_hits": float(r["score"][k:].mean(axis=1).max())}
+                              f"best_random_mean_{score}": float(r["score"][k:].mean(axis=1).max())}
                 if far.any():
                     curves[random_row["name"]] = r["distance"][k:, far].mean(axis=(0, 1))
         if rand:
@@ -75,7 +76,7 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
         if pool:
             pool.shutdown()
     far_starts = int((r["start_distance"] >= FAR_START_M).sum())
-    return {"arena": arena.name, "task": task, "score": TASKS[task].score_name,
+    return {"arena": arena.name, "task": task, "score": score,
             "layouts": "random lamps in the open" if vary == "lamps" else "fixed",
             "steps": steps, "trials": trials, "seed": seed, "far_starts": far_starts, "rows": rows,
             "distance_curves": {k: v.round(4).tolist() for k, v in curves.items()}, "period_s": period_s,
@@ -95,7 +96,8 @@ def assessment_text(result: dict) -> str:
         name = row["name"] if len(row["name"]) <= 48 else "..." + row["name"][-45:]
         t = row["median_first_hit_s"]
         first = "-" if t is None else ("never" if not np.isfinite(t) else f"{t:.1f} s")
-        lines.append(f"{name:<48} {row['mean_hits']:>10.2f} {row['mean_collisions']:>16.2f} {first:>17}")
+        lines.append(f"{name:<48} {row['mean_' + result['score']]:>10.2f} {row['mean_collisions']:>16.2f} "
+                     f"{first:>17}")
     return "\n".join(lines)
 
 
@@ -114,25 +116,27 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
     runs = [assessment(programs, names, detectors, arena, n, seed, trials, 0, workers, vary,
                        period_s=p, task=task, mode=mode) for mode, p, n in worlds]
     keys = ("kinematic", "dynamic", "deploy_period")
+    score = TASKS[task].score_name
     rows = []
     for i, (name, prog) in enumerate(zip(names, programs)):
         row = {"name": name, "program": str(prog)}
         base = runs[0]["rows"][i]
         for key, run in zip(keys, runs):
             r = run["rows"][i]
-            row[key] = {k: r[k] for k in ("mean_hits", "mean_collisions", "hits", "collisions")}
+            row[key] = {k: r[k] for k in (f"mean_{score}", "mean_collisions", score, "collisions")}
             if key != "kinematic":
                 row[key] |= {f"{k}_ratio": None if not base[f"mean_{k}"] else
-                             r[f"mean_{k}"] / base[f"mean_{k}"] for k in ("hits", "collisions")}
+                             r[f"mean_{k}"] / base[f"mean_{k}"] for k in (score, "collisions")}
         rows.append(row)
-    return {"arena": arena.name, "task": task, "score": TASKS[task].score_name,
+    return {"arena": arena.name, "task": task, "score": score,
             "layouts": runs[0]["layouts"], "trials": trials, "seed": seed, "seconds": seconds,
             "worlds": {k: {"mode": m, "period_s": p, "steps": n} for k, (m, p, n) in zip(keys, worlds)},
             "deploy_baud": TRANSFER_BAUD, "rows": rows}
 
 
 def transfer_text(result: dict) -> str:
-    w = result["worlds"]
+    w, score = result["worlds"], result["score"]
+    short = score[:5]   # a column's width: "hits", "cells"
     where = (f"{result['arena']} with new lamp layouts in the open" if result["layouts"] != "fixed"
              else result["arena"])
     heads = [f"kinematic {w['kinematic']['period_s']:g} s", f"dynamic {w['dynamic']['period_s']:g} s",
@@ -142,15 +146,15 @@ def transfer_text(result: dict) -> str:
              f"{result['seed']}), the same lives in each world; {w['deploy_period']['steps']} steps "
              f"at {w['deploy_period']['period_s']:g} s; ratios to kinematic",
              f"{'':<36} {heads[0]:^14} |{heads[1]:^26} |{heads[2]:^26}".rstrip(),
-             (f"{'program':<36} {'hits':>7}{'coll':>7} |"
-              + f"{'hits':>7}{'coll':>7}{'hits%':>6}{'coll%':>6} |" * 2)[:-2]]
+             (f"{'program':<36} {short:>7}{'coll':>7} |"
+              + f"{short:>7}{'coll':>7}{short + '%':>6}{'coll%':>6} |" * 2)[:-2]]
     for row in result["rows"]:
         name = row["name"] if len(row["name"]) <= 36 else "..." + row["name"][-33:]
         k = row["kinematic"]
-        line = f"{name:<36} {k['mean_hits']:>7.2f}{k['mean_collisions']:>7.2f} |"
+        line = f"{name:<36} {k['mean_' + score]:>7.2f}{k['mean_collisions']:>7.2f} |"
         for c in (row["dynamic"], row["deploy_period"]):
-            line += (f"{c['mean_hits']:>7.2f}{c['mean_collisions']:>7.2f}"
-                     f"{pct(c['hits_ratio']):>6}{pct(c['collisions_ratio']):>6} |")
+            line += (f"{c['mean_' + score]:>7.2f}{c['mean_collisions']:>7.2f}"
+                     f"{pct(c[score + '_ratio']):>6}{pct(c['collisions_ratio']):>6} |")
         lines.append(line[:-2])
     return "\n".join(lines)
 

@@ -14,6 +14,7 @@ from ..control.perceptron import Detectors, load_detectors
 from ..control.program import Program
 from ..errors import InputError
 from ..files import load_json, write_atomic
+from ..logbook.schemas import renamed_score
 from ..schema import Mismatch, compile_schema
 from ..sim.arena import Arena, arena_from_description, load_arena
 from .fitness import Results
@@ -24,14 +25,15 @@ CHECKPOINT = "checkpoint.json"
 
 @dataclass
 class Generation:
-    """One generation's statistics (a row of history.csv)."""
+    """One generation's statistics (a row of history.csv). ``score`` is the task's count:
+    lamp hits, or cells visited for ``avoid`` (history.csv names it so)."""
 
     generation: int
     best_fitness: float
     mean_fitness: float
     median_fitness: float
-    mean_hits: float
-    best_hits: float              # an int, but a mean over the lives with --trials K
+    mean_score: float
+    best_score: float             # an int, but a mean over the lives with --trials K
     mean_collisions: float
     seconds: float
     best_index: int
@@ -85,6 +87,8 @@ def read_checkpoint(out: Path) -> dict:
         raise InputError(path, "missing: nothing to resume (a run stopped before its first "
                                "checkpoint starts again with --out)")
     data = load_json(path)
+    for row in data.get("history", []) if isinstance(data, dict) else []:
+        renamed_score(row)
     try:
         _CHECK(data)
     except Mismatch as e:

@@ -28,8 +28,8 @@ from ..logbook.writer import LogWriter
 from ..sim.arena import Arena
 from ..tasks import TASKS
 
-HISTORY_FIELDS = ["generation", "best_fitness", "mean_fitness", "median_fitness", "mean_hits",
-                  "best_hits", "mean_collisions", "seconds"]
+HISTORY_FIELDS = ["generation", "best_fitness", "mean_fitness", "median_fitness", "mean_score",
+                  "best_score", "mean_collisions", "seconds"]
 HELD_OUT_TRIALS = 20
 
 
@@ -62,6 +62,7 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
     elif workers > 1:
         evo.executor, evo.workers = local_pool(workers), workers
     bar = _progress(settings, evo, progress)
+    score = TASKS[settings.task].score_name
     watch = LogWriter(None, "evolve", tee=live) if live else None
     shown = 0
     try:
@@ -77,7 +78,7 @@ def run(settings: Settings, arena: Arena, detectors: Detectors, out: Path, worke
                 between(evo)
             bar.update(1)
             bar.set_postfix_str(f"best {row.best_fitness:.3f} mean {row.mean_fitness:.3f} "
-                                f"hits {row.mean_hits:.1f}/{row.best_hits}")
+                                f"{score} {row.mean_score:.1f}/{row.best_score}")
         bar.close()
         return finish(evo, out, live)
     finally:
@@ -97,7 +98,8 @@ def _progress(settings, evo, enabled):
 def _write_history(evo: Evolution, out: Path) -> None:
     buf = io.StringIO()
     w = csv.DictWriter(buf, HISTORY_FIELDS, extrasaction="ignore", lineterminator="\n")
-    w.writeheader()
+    score = TASKS[evo.settings.task].score_name   # the columns say what the score counts
+    buf.write(",".join(k.replace("score", score) for k in HISTORY_FIELDS) + "\n")
     for row in evo.history:
         w.writerow(asdict(row))
     write_atomic(out / "history.csv", buf.getvalue())
@@ -158,8 +160,10 @@ def _plots(evo: Evolution, out: Path) -> None:
 
     curves("fitness.png", "Fitness per generation", "fitness (lower is better)",
            {"best": "best_fitness", "mean": "mean_fitness"})
-    curves("hits_collisions.png", "Hits and collisions per generation", "per life",
-           {"mean hits": "mean_hits", "best hits": "best_hits", "mean collisions": "mean_collisions"})
+    score = TASKS[evo.settings.task].score_name
+    curves("hits_collisions.png", f"{score.capitalize()} and collisions per generation", "per life",
+           {f"mean {score}": "mean_score", f"best {score}": "best_score",
+            "mean collisions": "mean_collisions"})
 
     picks = sorted({0, len(h) // 2, len(h) - 1})
     fig, axes = plt.subplots(1, len(picks), figsize=(4.2 * len(picks), 4.4), squeeze=False)

@@ -4,6 +4,7 @@ Figure 8), the trajectory (Figure 7), fitness per generation; and the arena from
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from ..logbook.messages import box_corners
 from ..logbook.reader import Log
 from ..logbook.schemas import STEP_ACTIONS
 from ..robot import profile
+from ..tasks import TASKS
 from .summary import poses
 
 
@@ -180,6 +182,16 @@ def _plot_paths(with_steps, out_dir: Path, out: list[str]) -> None:
         _savefig(fig, out_dir / "paths.png", out)
 
 
+def _score_name(log: Log) -> str:
+    """What a generation's score counts, from the run's settings: hits, cells (a log without
+    settings, or with settings that do not say, keeps the word score)."""
+    try:
+        task = json.loads(log.metadata.get("settings", "null"))["task"]
+    except (ValueError, TypeError, KeyError):
+        return "score"
+    return TASKS[task].score_name if task in TASKS else "score"
+
+
 def _plot_evolution(log: Log, name: str, out_dir: Path, out: list[str]) -> None:
     import matplotlib.pyplot as plt
 
@@ -191,8 +203,9 @@ def _plot_evolution(log: Log, name: str, out_dir: Path, out: list[str]) -> None:
     axes[0].set_ylabel("fitness")
     axes[0].set_title(f"{name}: evolution")
     axes[0].legend(fontsize=8)
-    for key in ("best_hits", "mean_hits", "mean_collisions"):
-        axes[1].plot(gen, [x[key] for x in g], label=key.replace("_", " "))
+    score = _score_name(log)
+    for key in ("best_score", "mean_score", "mean_collisions"):
+        axes[1].plot(gen, [x[key] for x in g], label=key.replace("_", " ").replace("score", score))
     axes[1].set_xlabel("generation")
     axes[1].legend(fontsize=8)
     _savefig(fig, out_dir / f"{name}_evolution.png", out)

@@ -83,7 +83,7 @@ def summarize(log: Log) -> dict:
         out["generations"] = {
             "count": len(g), "best_fitness_first": g[0]["best_fitness"],
             "best_fitness_last": g[-1]["best_fitness"],
-            "best_hits_last": g[-1]["best_hits"], "seconds": sum(x["seconds"] for x in g)}
+            "best_score_last": g[-1]["best_score"], "seconds": sum(x["seconds"] for x in g)}
     if log.frames:
         out["frames"] = {"count": len(log.frames),
                          "labels": dict(Counter(f["label"] for f in log.frames))}
@@ -127,7 +127,7 @@ def summary_rows(s: dict) -> list[tuple[str, str]]:
         rows += [("generations", _fmt(g["count"])),
                  ("best fitness first", _fmt(g["best_fitness_first"], 4)),
                  ("best fitness last", _fmt(g["best_fitness_last"], 4)),
-                 ("best hits last", _fmt(g["best_hits_last"]))]
+                 ("best score last", _fmt(g["best_score_last"]))]
     if s["frames"]:
         rows.append(("frames", _fmt(s["frames"]["count"])))
     trunc = "no"

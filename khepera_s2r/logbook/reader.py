@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from ..errors import InputError
 from ..schema import Mismatch, compile_schema
 from .schemas import (ARENA, ARENA_SCHEMA, EVENTS, FRAME, GENERATION, LEVEL_NAMES, METADATA_NAME,
-                      SCHEMAS, STEP, TF, TOPICS, TRACK)
+                      SCHEMAS, STEP, TF, TOPICS, TRACK, renamed_score)
 
 try:  # the reader treats a chunk that fails to decompress as torn
     from zstandard import ZstdError
@@ -139,6 +139,8 @@ def read_log(path: str | Path) -> Log:
             which = f"{topic} message {counts[topic]}"
             try:
                 msg = json.loads(r.data)
+                if topic == GENERATION:
+                    renamed_score(msg)
                 _CHECKS[topic](msg)
             except Mismatch as e:
                 raise InputError(path, e.problem, f"{which}, {e.path}" if e.path else which) from None

@@ -68,6 +68,19 @@ _LINK = _null(_obj(round_trips=_INT, retries=_INT, errors=_INT, latency_ms_p50=_
                                                   "latency_ms_max"]})
 _EIGHT_INTS, _EIGHT_NUMS = _arr(_INT, 8), _arr(_NUM, 8)
 
+# Before 2026-12-22 a generation's score (lamp hits, or cells for avoid) was called hits
+# whatever the task; checkpoints and logs written so are read with the new names.
+OLD_SCORE_NAMES = {"mean_hits": "mean_score", "best_hits": "best_score"}
+
+
+def renamed_score(row) -> None:
+    """A generation's record as written before the rename, given the score's names (in place)."""
+    if isinstance(row, dict):
+        for old, new in OLD_SCORE_NAMES.items():
+            if old in row and new not in row:
+                row[new] = row.pop(old)
+
+
 SCHEMAS: dict[str, dict] = {
     "khepera_s2r.Step": _obj(
         "khepera_s2r.Step", t_ns=_INT, step=_INT, proximity=_EIGHT_INTS, light=_EIGHT_INTS,
@@ -77,7 +90,7 @@ SCHEMAS: dict[str, dict] = {
         collision=_BOOL, hit=_INT, distance_to_lamp_m=_null(_NUM)),
     "khepera_s2r.Generation": _obj(
         "khepera_s2r.Generation", generation=_INT, best_fitness=_NUM, mean_fitness=_NUM,
-        median_fitness=_NUM, mean_hits=_NUM, best_hits=_NUM, mean_collisions=_NUM, seconds=_NUM),
+        median_fitness=_NUM, mean_score=_NUM, best_score=_NUM, mean_collisions=_NUM, seconds=_NUM),
     "khepera_s2r.Frame": _obj("khepera_s2r.Frame", t_ns=_INT, proximity=_EIGHT_INTS,
                               light=_EIGHT_INTS, label=_STR),   # one of FRAME_LABELS
     "khepera_s2r.Track": _obj("khepera_s2r.Track", t_ns=_INT, frame=_INT, tracked=_BOOL,

@@ -226,7 +226,7 @@ def test_resume_refuses_contradicting_options_in_one_line(tmp_path, two_generati
     (lambda text: text.replace('"population": 6', '"population": "6"'),
      ["settings.population", "integer"]),
     (lambda text: text.replace('"population": 6', '"population": 1'), ["settings.population"]),
-    (lambda text: text.replace('"best_hits": ', '"best_hitz": ', 1), ["history[0].best_hits"]),
+    (lambda text: text.replace('"best_score": ', '"best_scorz": ', 1), ["history[0].best_score"]),
     (lambda text: text.replace('"next_generation": 2', '"next_generation": 5'), ["next_generation"]),
     (lambda text: text.replace('"settings": {', '"settings": {"colour": 1, ', 1), ["settings.colour"]),
     (lambda text: re.sub(r'("population": \[\s*")', r"\1(XX) ", text, count=1), ["XX"]),
@@ -376,3 +376,23 @@ def test_an_extended_run_names_whose_life_its_champion_line_scores(tmp_path):
     last = list(csv.DictReader(open(out / "history.csv")))[-1]
     assert last["generation"] == "24" and float(last["mean_hits"]) == 0   # nobody hit there
     assert more.stdout.splitlines()[1:3] == first.stdout.splitlines()[1:3]   # same program, held-out
+
+
+def test_a_checkpoint_from_before_the_score_was_named_resumes_the_same(tmp_path, two_generations):
+    # Until 2026-12-22 the history's score was written as mean_hits and best_hits.
+    old, new = tmp_path / "old", tmp_path / "new"
+    for d in (old, new):
+        shutil.copytree(two_generations, d)
+    ck = old / "checkpoint.json"
+    assert '"mean_score"' in ck.read_text()
+    ck.write_text(ck.read_text().replace('"mean_score"', '"mean_hits"').replace('"best_score"', '"best_hits"'))
+    got = [run(replace(TINY, generations=3), ARENA, DET, d, resume=True, progress=False)["program"]
+           for d in (old, new)]
+    assert got[0] == got[1]
+
+    def timeless(d):   # the history and the population, but for the seconds each generation took
+        data = json.loads((d / "checkpoint.json").read_text())
+        drop = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731
+        return drop(csv.DictReader(open(d / "history.csv"))), data["population"], drop(data["history"])
+
+    assert timeless(old) == timeless(new) and "mean_hits" in timeless(old)[0][0]

@@ -97,7 +97,7 @@ def test_evolution_log(tmp_path):
         for g in range(5):
             w.write_generation(g * 10**9, {"generation": g, "best_fitness": 10.0 * g + 1,
                                            "mean_fitness": 3.0 * g, "median_fitness": 2.0 * g,
-                                           "mean_hits": 0.1 * g, "best_hits": g,
+                                           "mean_score": 0.1 * g, "best_score": g,
                                            "mean_collisions": 5.0 - g, "seconds": 2.0})
     result = review.run([str(path)], plots_dir=str(tmp_path / "plots"))
     g = result["logs"][0]["generations"]

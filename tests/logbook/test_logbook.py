@@ -47,7 +47,7 @@ def test_round_trip_and_standard_reader(tmp_path):
         for g in range(3):
             w.write_generation(g * 10**9, {"generation": g, "best_fitness": 1.0 + g,
                                            "mean_fitness": 0.5, "median_fitness": 0.4,
-                                           "mean_hits": 0.2, "best_hits": 1, "mean_collisions": 3.0,
+                                           "mean_score": 0.2, "best_score": 1, "mean_collisions": 3.0,
                                            "seconds": 2.5})
     with LogWriter(tmp_path / "rec.mcap", "record", {"port": "/dev/ttyUSB0", "baud": 9600}) as w:
         w.write_frame(5, {"proximity": list(range(8)), "light": [500] * 8, "label": "dark"})
@@ -346,7 +346,7 @@ def test_every_message_written_matches_its_schema(tmp_path):
     write_run(path, n=60)
     with LogWriter(tmp_path / "gen.mcap", "evolve", {}) as w:
         w.write_generation(0, {"generation": 0, "best_fitness": 0.9, "mean_fitness": 1.0,
-                               "median_fitness": 1.0, "mean_hits": 0.1, "best_hits": 1,
+                               "median_fitness": 1.0, "mean_score": 0.1, "best_score": 1,
                                "mean_collisions": 2.0, "seconds": 0.5})
         w.write_frame(1, {"proximity": np.zeros(8, int), "light": np.full(8, 500),
                           "label": "ambient"})
@@ -398,3 +398,25 @@ def test_a_scene_with_a_malformed_arena_is_refused(tmp_path):
 def test_step_actions_are_the_programs_terminals():
     from khepera_s2r.control.program import TERMINALS
     assert STEP_ACTIONS == TERMINALS   # the log's schema (below control/) names them again
+
+
+def test_a_log_from_before_the_score_was_named_reads_with_the_new_names(tmp_path):
+    # Until 2026-12-22 a generation's score was written as mean_hits and best_hits, whatever
+    # the task; such a log reads as if written today.
+    from mcap.writer import Writer
+
+    from khepera_s2r.logbook.schemas import GENERATION, METADATA_NAME
+    from khepera_s2r.logbook.writer import register_channels
+
+    old = {"generation": 0, "best_fitness": 0.9, "mean_fitness": 1.0, "median_fitness": 1.0,
+           "mean_hits": 0.1, "best_hits": 1, "mean_collisions": 2.0, "seconds": 0.5}
+    path = tmp_path / "old-evolution.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        ids = register_channels(w)
+        w.add_metadata(METADATA_NAME, {"kind": "evolve"})
+        w.add_message(ids[GENERATION], log_time=1, data=json.dumps(old).encode(), publish_time=1)
+        w.finish()
+    gen, = read_log(path).generations
+    assert gen == {k.replace("_hits", "_score"): v for k, v in old.items()}
