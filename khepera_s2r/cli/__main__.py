@@ -1,3 +1,5 @@
+"""``python -m khepera_s2r.cli``: the ``khepera-s2r`` command, as a module."""
+
 import sys
 
 from . import main

@@ -175,7 +175,7 @@ def _plots(evo: Evolution, out: Path) -> None:
         ax.plot(*path[0, :2], "o", color="green", label="start")
         ax.plot(*path[-1, :2], "s", color="red", label="end")
         ax.set_aspect("equal")
-        ax.set_title(f"generation {g}: {int(res.score[0])} hits, {int(res.collisions[0])} collisions",
+        ax.set_title(f"generation {g}: {int(res.score[0])} {score}, {int(res.collisions[0])} collisions",
                      fontsize=9)
     fig.suptitle("Best of the first, a middle and the last generation")
     fig.tight_layout(rect=(0, 0.1, 1, 1))
