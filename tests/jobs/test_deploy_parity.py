@@ -56,6 +56,7 @@ def parity(program, detectors, arena, seed, pose, seconds, tmp_path):
     (program_path := tmp_path / "program.sexp").write_text(str(program))
     # The deploy runs in a process of its own, as a user runs it: in a thread beside the fake
     # the two shared one interpreter lock, and a deploy holding it put the fake's ticks late.
+    # It reads the command's default perceptrons: ``detectors`` must be those.
     with PtyFakeRobot(FakeSettings(seed=seed, pose=pose, line_time=False)).start() as bot:
         r = run_cli("deploy", program_path, "--port", bot.path, "--baud", FAST, "--seconds",
                     seconds, "--period", PERIOD, "--arena", arena.name, "--seed", seed,
