@@ -87,7 +87,8 @@ def read_checkpoint(out: Path) -> dict:
         raise InputError(path, "missing: nothing to resume (a run stopped before its first "
                                "checkpoint starts again with --out)")
     data = load_json(path)
-    for row in data.get("history", []) if isinstance(data, dict) else []:
+    history = data.get("history") if isinstance(data, dict) else None
+    for row in history if isinstance(history, list) else ():   # a malformed one: the schema says so
         renamed_score(row)
     try:
         _CHECK(data)

@@ -228,6 +228,7 @@ def test_resume_refuses_contradicting_options_in_one_line(tmp_path, two_generati
     (lambda text: text.replace('"population": 6', '"population": 1'), ["settings.population"]),
     (lambda text: text.replace('"best_score": ', '"best_scorz": ', 1), ["history[0].best_score"]),
     (lambda text: text.replace('"next_generation": 2', '"next_generation": 5'), ["next_generation"]),
+    (lambda text: text.replace('"history": [', '"history": 5, "was": [', 1), ["history"]),
     (lambda text: text.replace('"settings": {', '"settings": {"colour": 1, ', 1), ["settings.colour"]),
     (lambda text: re.sub(r'("population": \[\s*")', r"\1(XX) ", text, count=1), ["XX"]),
 ])
