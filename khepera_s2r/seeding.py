@@ -21,9 +21,10 @@ def rng(ss: np.random.SeedSequence, *keys: int) -> np.random.Generator:
 
 
 # Streams below one robot's life seed: its sensors, its motors, its controller's random moves,
-# a random start pose (``simulate`` without --pose), and the fake robot's line faults. The fake
-# robot, deploy and simulate given one seed therefore live the same life.
-SENSE, MOTOR, CONTROL, START, LINK = 0, 1, 2, 3, 4
+# a random start pose (``simulate`` without --pose), the fake robot's line faults, and the robot
+# drawn from the envelope (``sim.envelope``). The fake robot, deploy and simulate given one seed
+# therefore live the same life.
+SENSE, MOTOR, CONTROL, START, LINK, ENVELOPE = 0, 1, 2, 3, 4, 5
 
 
 class NoiseBank:

@@ -58,7 +58,8 @@ def cmd_evolve(args) -> None:
     given = {f.name: getattr(args, f.name) for f in fields(Settings)
              if getattr(args, f.name, None) is not None}
     print(evolve.text(evolve.run(given, args.arena, args.perceptrons, args.out, args.resume,
-                                 args.workers, args.scheduler, not args.quiet, args.live)))
+                                 args.workers, args.scheduler, not args.quiet, args.live,
+                                 args.envelope)))
 
 
 def cmd_assess(args) -> None:
@@ -66,7 +67,7 @@ def cmd_assess(args) -> None:
     result = assess.run(args.programs, args.arena, args.steps, args.trials, args.random,
                         args.seed, args.vary, args.silence, args.mode, args.period,
                         args.transfer, args.plots, args.workers, args.perceptrons,
-                        args.calibration, args.task, args.force)
+                        args.calibration, args.task, args.force, args.envelope)
     _json(result) if args.json else print(assess.text(result))
 
 

@@ -148,9 +148,12 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--scheduler", metavar="ADDRESS", help="evaluate on this Dask cluster")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     _task_option(sp, default=None)
-    sp.add_argument("--vary", metavar="none|lamps",
-                    help="lamps: a random lamp layout every generation, champion chosen on "
-                    "validation layouts (default none: the arena as it is)")
+    sp.add_argument("--vary", metavar="none|lamps|robot|lamps,robot",
+                    help="lamps: a random lamp layout every generation; robot: every life a robot "
+                    "of its own from the envelope (--envelope); either way the champion is chosen "
+                    "on validation lives (default none: the arena and robot as they are)")
+    sp.add_argument("--envelope", metavar="FILE", help="what --vary robot varies, and how far "
+                    "(default hardware/envelope.toml)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",
@@ -166,8 +169,11 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--random", type=int, help="random programs to compare with (default 100; "
                     "0 in the dynamic mode)")
     sp.add_argument("--seed", type=int, default=0, help="the evolution seed whose held-out trials to use")
-    sp.add_argument("--vary", default="none", metavar="none|lamps",
-                    help="lamps: every trial in a new lamp layout in the open (default: the arena as it is)")
+    sp.add_argument("--vary", default="none", metavar="none|lamps|robot|lamps,robot",
+                    help="lamps: every trial in a new lamp layout in the open; robot: every life a "
+                    "robot of its own from the envelope (default: the arena and robot as they are)")
+    sp.add_argument("--envelope", metavar="FILE", help="what --vary robot varies, and how far "
+                    "(default hardware/envelope.toml)")
     sp.add_argument("--silence", action="append", default=[], metavar="target|obstacle",
                     help="also run the programs with these detectors never firing (repeatable)")
     sp.add_argument("--mode", choices=("kinematic", "dynamic"),

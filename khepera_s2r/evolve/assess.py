@@ -35,7 +35,7 @@ def _first_hit_s(first_hit: np.ndarray, far: np.ndarray, period_s: float) -> flo
 def assessment(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
                n_random: int = 100, workers: int = 1, vary: str = "none",
                silence: tuple[str, ...] = (), period_s: float = 0.1, task: str = "lamps",
-               mode: str = "kinematic") -> dict:
+               mode: str = "kinematic", envelope=None) -> dict:
     rand = ramped_half_and_half(rng(np.random.SeedSequence(seed), RANDOM_STREAM), n_random) if n_random else []
     pool = local_pool(workers) if workers > 1 else None
     variants = [(None, detectors)] + [(kind, detectors.silenced(kind)) for kind in silence]
@@ -48,7 +48,7 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
             suffix = f" ({kind} silenced)" if kind else ""
             progs = list(programs) + (rand if not suffix else [])
             r = assess(progs, det, arena, steps, seed, trials, period_s, pool, workers, vary=vary,
-                       track=True, task=task, mode=mode)
+                       track=True, task=task, mode=mode, envelope=envelope)
             far = r["start_distance"] >= FAR_START_M
             for i, (name, p) in enumerate(zip(names, programs)):
                 rows.append({"name": name + suffix, "program": str(p), "silenced": kind,
@@ -77,15 +77,28 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
             pool.shutdown()
     far_starts = int((r["start_distance"] >= FAR_START_M).sum())
     return {"arena": arena.name, "task": task, "score": score,
-            "layouts": "random lamps in the open" if vary == "lamps" else "fixed",
+            "layouts": "random lamps in the open" if "lamps" in vary.split(",") else "fixed",
+            "robots": _robots(envelope),
             "steps": steps, "trials": trials, "seed": seed, "far_starts": far_starts, "rows": rows,
             "distance_curves": {k: v.round(4).tolist() for k, v in curves.items()}, "period_s": period_s,
             "mode": mode}
 
 
-def assessment_text(result: dict) -> str:
+def _robots(envelope) -> str:
+    return "the profile's" if envelope is None else "each life's own, from the envelope " + \
+        ", ".join(f"{k} {v:g}" for k, v in envelope._asdict().items())
+
+
+def _where(result: dict) -> str:
+    """The arena, its layouts and its robots, as a table's heading says them."""
     where = (f"{result['arena']} with new lamp layouts in the open" if result["layouts"] != "fixed"
              else result["arena"])
+    return where + ("" if result.get("robots", "the profile's") == "the profile's"
+                    else ", every life a robot of its own from the envelope")
+
+
+def assessment_text(result: dict) -> str:
+    where = _where(result)
     how = "" if result["mode"] == "kinematic" and result["period_s"] == 0.1 else \
         f", {result['mode']} mode at {result['period_s']:g} s"
     lines = [f"{result['trials']} held-out trials of {result['steps']} steps in {where} "
@@ -103,8 +116,8 @@ def assessment_text(result: dict) -> str:
 
 def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
              workers: int = 1, vary: str = "none", period_s: float = 0.1,
-             task: str = "lamps") -> dict:
-    """The same held-out lives (starts, seeds, layouts) in three worlds: the kinematic mode at
+             task: str = "lamps", envelope=None) -> dict:
+    """The same held-out lives (starts, seeds, layouts, robots) in three worlds: the kinematic mode at
     ``period_s`` (what evolution sees), the dynamic mode at ``period_s``, and the kinematic mode
     at the period the deploy plan runs at the slowest baud, for the same seconds of life (fewer
     steps). No random programs: hundreds of dynamic lives would cost minutes."""
@@ -114,7 +127,8 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
     worlds = [("kinematic", period_s, steps), ("dynamic", period_s, steps),
               ("kinematic", plan.period_s, slow_steps)]
     runs = [assessment(programs, names, detectors, arena, n, seed, trials, 0, workers, vary,
-                       period_s=p, task=task, mode=mode) for mode, p, n in worlds]
+                       period_s=p, task=task, mode=mode, envelope=envelope)
+            for mode, p, n in worlds]
     keys = ("kinematic", "dynamic", "deploy_period")
     score = TASKS[task].score_name
     rows = []
@@ -129,7 +143,7 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
                              r[f"mean_{k}"] / base[f"mean_{k}"] for k in (score, "collisions")}
         rows.append(row)
     return {"arena": arena.name, "task": task, "score": score,
-            "layouts": runs[0]["layouts"], "trials": trials, "seed": seed, "seconds": seconds,
+            "layouts": runs[0]["layouts"], "robots": runs[0]["robots"], "trials": trials, "seed": seed, "seconds": seconds,
             "worlds": {k: {"mode": m, "period_s": p, "steps": n} for k, (m, p, n) in zip(keys, worlds)},
             "deploy_baud": TRANSFER_BAUD, "rows": rows}
 
@@ -137,8 +151,7 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
 def transfer_text(result: dict) -> str:
     w, score = result["worlds"], result["score"]
     short = score[:5]   # a column's width: "hits", "cells"
-    where = (f"{result['arena']} with new lamp layouts in the open" if result["layouts"] != "fixed"
-             else result["arena"])
+    where = _where(result)
     heads = [f"kinematic {w['kinematic']['period_s']:g} s", f"dynamic {w['dynamic']['period_s']:g} s",
              f"{w['deploy_period']['period_s']:g} s, {result['deploy_baud']}-baud plan"]
     pct = lambda v: "-" if v is None else f"{v:.0%}"   # noqa: E731

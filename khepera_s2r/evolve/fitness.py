@@ -15,13 +15,15 @@ from ..control.perceptron import Detectors
 from ..control.program import Program
 from ..seeding import CONTROL, NoiseBank, child
 from ..sim.arena import Arena
+from ..sim.envelope import Envelope
 from ..sim.world import World
 from ..tasks import LampTask, lamp_fitness as fitness, make_task  # noqa: F401  (the paper's formula)
 
 
 @dataclass(frozen=True)
 class Life:
-    """How one life is lived: where, how long, how fast, with what noise, scored by which task."""
+    """How one life is lived: where, how long, how fast, with what noise, scored by which task,
+    on which robot (the profile's, or each life's own drawn from an envelope)."""
 
     arena: Arena
     steps: int = 2000
@@ -29,6 +31,7 @@ class Life:
     noise: bool = True
     task: str = "lamps"
     mode: str = "kinematic"    # or "dynamic": the URDF in Bullet (``sim.dynamic``)
+    envelope: Envelope | None = None
 
 
 @dataclass
@@ -45,16 +48,16 @@ class Results:
 _local = threading.local()   # worlds kept between calls, per thread (Dask may run several)
 
 
-def kept_world(arena: Arena, n: int, noise: bool) -> World:
+def kept_world(arena: Arena, n: int, noise: bool, envelope: Envelope | None = None) -> World:
     """A world for n robots in this arena, kept between calls: a worker evaluates generation
     after generation in the same arena, and each new world costs a PyBullet connection and its
     bodies. ``reset`` starts every life afresh."""
     worlds = _local.__dict__.setdefault("worlds", {})
-    key = (arena, n, noise)
+    key = (arena, n, noise, envelope)
     if key not in worlds:
         while len(worlds) >= 4:
             worlds.pop(next(iter(worlds))).close()
-        worlds[key] = World(arena, n, noise=noise)
+        worlds[key] = World(arena, n, noise=noise, envelope=envelope)
     return worlds[key]
 
 
@@ -68,8 +71,8 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     poses = np.broadcast_to(np.asarray(poses, float), (n, 3))
     # a dynamic world is made afresh: Bullet keeps contacts and their impulses between steps,
     # which a world kept from an earlier call would carry into these lives
-    world = (kept_world(life.arena, n, life.noise) if life.mode == "kinematic"
-             else World(life.arena, n, "dynamic", life.noise))
+    world = (kept_world(life.arena, n, life.noise, life.envelope) if life.mode == "kinematic"
+             else World(life.arena, n, "dynamic", life.noise, envelope=life.envelope))
     world.reset(poses, seeds)
     task = make_task(life.task, life.arena)
     task.reset(world.x, world.y)

@@ -87,18 +87,19 @@ def generation_lives(settings: Settings, arena: Arena, g: int):
     out = []
     for k in range(settings.trials):
         keys = () if k == 0 else (k,)
-        room = lamp_layout(arena, child(root, g, LAYOUT, k)) if settings.vary == "lamps" else arena
+        room = lamp_layout(arena, child(root, g, LAYOUT, k)) if settings.varies("lamps") else arena
         pose = start_pose(room, child(root, g, POSE, *keys))
         out.append((room, pose, [child(root, g, LIFE, i, *keys) for i in range(settings.population)]))
     return out
 
 
-def validation_lives(seed: int, arena: Arena, trials: int = VALIDATION_TRIALS):
-    """Layouts, start poses and life seeds that only champion selection sees."""
+def validation_lives(seed: int, arena: Arena, trials: int = VALIDATION_TRIALS, layouts: bool = True):
+    """Layouts (or the arena as it is), start poses and life seeds that only champion selection
+    sees."""
     root = np.random.SeedSequence(seed)
     out = []
     for k in range(trials):
-        room = lamp_layout(arena, child(root, VALIDATION, k, LAYOUT))
+        room = lamp_layout(arena, child(root, VALIDATION, k, LAYOUT)) if layouts else arena
         out.append((room, start_pose(room, child(root, VALIDATION, k, POSE)), child(root, VALIDATION, k, LIFE)))
     return out
 
@@ -106,7 +107,7 @@ def validation_lives(seed: int, arena: Arena, trials: int = VALIDATION_TRIALS):
 def held_out_lives(seed: int, arena: Arena, trials: int, vary: str = "none"):
     """(arena, start pose, life seed) per held-out trial: ``held_out_trials`` in the fixed arena,
     or with --vary lamps a layout in the open and a start OPEN_START_M from every lamp."""
-    if vary == "none":
+    if "lamps" not in vary.split(","):
         return [(arena, pose, ss) for pose, ss in held_out_trials(seed, arena, trials)]
     root = np.random.SeedSequence(seed)
     out = []
@@ -127,11 +128,11 @@ def held_out_trials(seed: int, arena: Arena, trials: int):
 def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: int,
            seed: int, trials: int = 20, period_s: float = 0.1, executor=None,
            workers: int = 1, vary: str = "none", lives=None, track: bool = False,
-           task: str = "lamps", mode: str = "kinematic") -> dict:
+           task: str = "lamps", mode: str = "kinematic", envelope=None) -> dict:
     """The task's count (``hits``) and collisions (programs, trials) on held-out trials
     (``held_out_lives``, or the given ``lives``); with ``track`` also the step of the first hit
     (-1: none), the distance to the nearest lamp per step (programs, trials, steps + 1) and each
-    start's lamp distance."""
+    start's lamp distance. ``envelope``: each life's robot drawn from it (``sim.envelope``)."""
     lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
     n, trials = len(programs), len(lives)
     out = {"score": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int)}
@@ -143,7 +144,7 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
         groups.setdefault(room, []).append(k)
     for room, ks in groups.items():
         poses = np.repeat([lives[k][1] for k in ks], n, axis=0)
-        life = Life(room, steps, period_s, task=task, mode=mode)
+        life = Life(room, steps, period_s, task=task, mode=mode, envelope=envelope)
         res = evaluate_population(programs * len(ks), detectors, life,
                                   poses, [lives[k][2] for k in ks for _ in range(n)], executor,
                                   workers, track=track)

@@ -19,6 +19,7 @@ from ..control.variation import crossover, mutate, ramped_half_and_half
 from ..errors import InputError
 from ..seeding import rng
 from ..sim.arena import Arena
+from ..tasks import TASKS
 from .checkpoint import CHECKPOINT, Generation, read_checkpoint, saved_settings, write_checkpoint
 from .executors import evaluate_population, expected_costs
 from .fitness import Life, Results, evaluate, fitness
@@ -64,7 +65,6 @@ class Evolution:
                  executor=None, workers: int = 1):
         self.settings, self.arena, self.detectors = settings, arena, detectors
         self.out, self.executor, self.workers = Path(out), executor, workers
-        self.life = Life(arena, settings.steps, settings.period_s, task=settings.task)
         self.history: list[Generation] = []
         self.population: list[Program] = []
         self.generation = 0
@@ -122,7 +122,8 @@ class Evolution:
     def evaluate_generation(self, g: int) -> Results:
         """The population's results over generation g's trials (their mean when several)."""
         s = self.settings
-        parts = [evaluate_population(self.population, self.detectors, Life(room, s.steps, s.period_s, task=s.task),
+        parts = [evaluate_population(self.population, self.detectors,
+                                     Life(room, s.steps, s.period_s, task=s.task, envelope=s.envelope),
                                      pose, seeds, self.executor, self.workers, costs=self.costs)
                  for room, pose, seeds in generation_lives(s, self.arena, g)]
         if len(parts) == 1:
@@ -151,18 +152,21 @@ class Evolution:
         return out[:CANDIDATES]
 
     def select(self) -> tuple[Program, dict]:
-        """The candidate with the best mean fitness on the validation layouts, and its scores."""
+        """The candidate with the best mean fitness on the validation lives (new lamp layouts with
+        --vary lamps, each life's own robot with --vary robot), and its scores."""
         s = self.settings
         cands = self.candidates()
         val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
                      s.period_s, self.executor, self.workers, task=s.task,
-                     lives=validation_lives(s.seed, self.arena))
+                     lives=validation_lives(s.seed, self.arena, layouts=s.varies("lamps")),
+                     envelope=s.envelope)
         f = fitness(val["collisions"], val["score"], s.steps).mean(axis=1)
         b = int(np.argsort(f, kind="stable")[0])
+        score = TASKS[s.task].score_name
         return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": float(f[b]),
-                          "mean_hits": float(val["score"][b].mean()),
+                          f"mean_{score}": float(val["score"][b].mean()),
                           "mean_collisions": float(val["collisions"][b].mean()),
-                          "candidate_mean_hits": val["score"].mean(axis=1).round(3).tolist()}
+                          f"candidate_mean_{score}": val["score"].mean(axis=1).round(3).tolist()}
 
     def room(self, g: int) -> Arena:
         """The arena (lamp layout) of generation g's first trial."""
@@ -177,5 +181,6 @@ class Evolution:
 
     def replay(self, g: int) -> Results:
         prog, pose, seed = self.trial(g)
-        life = Life(self.room(g), self.settings.steps, self.settings.period_s, task=self.settings.task)
+        s = self.settings
+        life = Life(self.room(g), s.steps, s.period_s, task=s.task, envelope=s.envelope)
         return evaluate([prog], self.detectors, life, pose, [seed], record=(0,))

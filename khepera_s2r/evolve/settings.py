@@ -6,9 +6,20 @@ from dataclasses import dataclass
 
 from ..control.program import MAX_DEPTH
 from ..errors import InputError
+from ..sim.envelope import Envelope
 from ..tasks import TASKS
 
-VARY = ("none", "lamps")
+# what a run varies between lives: lamp layouts (every generation), the robot (every life), both
+VARY = ("none", "lamps", "robot", "lamps,robot")
+
+
+def vary_option(text: str) -> str:
+    """``--vary``: none, or lamps and robot in either order, comma-separated."""
+    parts = {p.strip() for p in text.split(",")}
+    joined = ",".join(w for w in ("lamps", "robot") if w in parts) if parts <= {"lamps", "robot"} else text
+    if joined not in VARY:
+        raise InputError("--vary", f"{text!r} is not none, lamps, robot or lamps,robot")
+    return joined
 
 
 @dataclass(frozen=True)
@@ -26,8 +37,15 @@ class Settings:
     init_min_depth: int = 2
     init_max_depth: int = 6
     task: str = "lamps"          # what a life is scored on (khepera_s2r.tasks)
-    vary: str = "none"           # "lamps": a new lamp layout every generation
+    vary: str = "none"           # "lamps": a new lamp layout every generation; "robot": the
+                                 # envelope below, a robot of its own every life
     trials: int = 1              # lives per program per generation; fitness is their mean
+    # the envelope's half-widths (``sim.envelope``), from hardware/envelope.toml with --vary robot
+    envelope_speed: float = 0.0
+    envelope_asymmetry: float = 0.0
+    envelope_proximity_gain: float = 0.0
+    envelope_light_gain: float = 0.0
+    envelope_noise: float = 0.0
 
     def __post_init__(self):
         for name, lo in (("population", 2), ("generations", 1), ("steps", 1), ("seed", 0),
@@ -44,5 +62,24 @@ class Settings:
             raise InputError("settings", "must be in (0, 1]", "keep")
         if self.task not in TASKS:
             raise InputError("settings", f"{self.task!r} is not one of {', '.join(TASKS)}", "task")
-        if self.vary != "none" and self.task != "lamps":   # layouts of lamps: the lamp task's
-            raise InputError("--vary", f"{self.vary} varies the lamp task's arena, not {self.task}'s")
+        if self.varies("lamps") and self.task != "lamps":   # layouts of lamps: the lamp task's
+            raise InputError("--vary", f"lamps varies the lamp task's arena, not {self.task}'s")
+        widths = self.envelope_widths
+        if not all(0 <= w <= 10 for w in widths):
+            raise InputError("settings", "envelope half-widths must be in 0..10")
+        if any(widths) != self.varies("robot"):
+            raise InputError("--vary", "robot needs an envelope that varies something (see "
+                             "hardware/envelope.toml)" if self.varies("robot") else
+                             "an envelope is used only with --vary robot")
+
+    def varies(self, what: str) -> bool:
+        return what in self.vary.split(",")
+
+    @property
+    def envelope_widths(self) -> tuple[float, ...]:
+        return tuple(getattr(self, f"envelope_{k}") for k in Envelope._fields)
+
+    @property
+    def envelope(self) -> Envelope | None:
+        """The robots every life is drawn from (--vary robot), or None: the profile's robot."""
+        return Envelope(*self.envelope_widths) if self.varies("robot") else None

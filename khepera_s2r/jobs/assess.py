@@ -11,19 +11,26 @@ from ..control.perceptron import load_detectors
 from ..control.program import Program
 from ..errors import InputError
 from ..evolve.assess import assessment, assessment_text, distance_plot, transfer, transfer_text
-from ..evolve.settings import VARY
+from ..evolve.settings import vary_option
 from ..files import claim
 from ..sim.arena import load_arena
+from ..sim.envelope import load_envelope
 
 
 def run(program_files: list[str], arena_name: str = "paper", steps: int = 2000,
         trials: int = 20, random: int | None = None, seed: int = 0, vary: str = "none",
         silence: list[str] = (), mode: str | None = None, period_s: float = 0.1,
         as_transfer: bool = False, plots=None, workers: int = 1, perceptrons=None,
-        calibration=None, task: str = "lamps", overwrite: bool = False) -> dict:
-    """The assessment (or the transfer comparison) as plain data."""
-    if vary not in VARY:
-        raise InputError("--vary", f"{vary!r} is not one of {', '.join(VARY)}")
+        calibration=None, task: str = "lamps", overwrite: bool = False,
+        envelope: str | None = None) -> dict:
+    """The assessment (or the transfer comparison) as plain data; ``envelope``: the file of
+    --vary robot's half-widths (default hardware/envelope.toml)."""
+    vary = vary_option(vary)
+    if "lamps" in vary.split(",") and task != "lamps":
+        raise InputError("--vary", f"lamps varies the lamp task's arena, not {task}'s")
+    if envelope is not None and "robot" not in vary.split(","):
+        raise InputError("--envelope", "is the envelope of --vary robot; give that too")
+    robots = load_envelope(envelope) if "robot" in vary.split(",") else None
     if as_transfer:   # it lives each program in its own three worlds, and only the programs
         for flag, given in (("--mode", mode is not None), ("--random", random is not None),
                             ("--silence", silence), ("--plots", plots)):
@@ -35,14 +42,14 @@ def run(program_files: list[str], arena_name: str = "paper", steps: int = 2000,
     programs, arena = [Program.load(p) for p in program_files], load_arena(arena_name)
     if as_transfer:
         return transfer(programs, list(program_files), det, arena, steps, seed, trials, workers,
-                        vary, period_s, task)
+                        vary, period_s, task, robots)
     if plots:
         claim(os.path.join(plots, "distance.png"), overwrite)
     mode = mode or "kinematic"
     # random programs by the hundred in the dynamic mode would cost minutes: none unless asked
     n_random = random if random is not None else (100 if mode == "kinematic" else 0)
     result = assessment(programs, list(program_files), det, arena, steps, seed, trials, n_random,
-                        workers, vary, tuple(dict.fromkeys(silence)), period_s, task, mode)
+                        workers, vary, tuple(dict.fromkeys(silence)), period_s, task, mode, robots)
     if plots:
         result["plots"] = distance_plot(result, plots, overwrite)
     return result

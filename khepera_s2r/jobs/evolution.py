@@ -110,10 +110,11 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
     s = evo.settings
     champ, last = evo.champion()
     validation = None
-    if s.vary == "lamps":   # chosen on validation layouts, tested on a third, open set
+    if s.vary != "none":   # chosen on validation lives (layouts, robots), tested on a third set
         champ, validation = evo.select()
     held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
-                  s.period_s, evo.executor, evo.workers, vary=s.vary, task=s.task)
+                  s.period_s, evo.executor, evo.workers, vary=s.vary, task=s.task,
+                  envelope=s.envelope)
     score = TASKS[s.task].score_name
     champion = {
         "format": "khepera-s2r.champion", "version": __version__, "program": str(champ),
@@ -127,10 +128,13 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
     if validation is None:
         res = evo.replay(len(evo.history) - 1)   # its life in the last generation, re-lived
         champion[score], champion["collisions"] = int(res.score[0]), int(res.collisions[0])
-    else:   # fitness, hits and collisions: its mean over the validation layouts
-        champion.update(fitness=validation["fitness"], hits=validation["mean_hits"],
-                        collisions=validation["mean_collisions"], validation=validation)
+    else:   # fitness, hits and collisions: its mean over the validation lives
+        champion.update({"fitness": validation["fitness"], score: validation[f"mean_{score}"],
+                         "collisions": validation["mean_collisions"], "validation": validation})
+    if s.varies("lamps"):
         champion["held_out"]["layouts"] = "random lamps in the open (test set)"
+    if s.varies("robot"):
+        champion["held_out"]["robots"] = "each life's own, drawn from the envelope in settings"
     write_atomic(out / "champion.json", json.dumps(champion, indent=1) + "\n")
     _plots(evo, out)
     _log(evo, out, live)

@@ -11,10 +11,11 @@ from pathlib import Path
 from ..control.perceptron import Detectors, load_detectors
 from ..errors import InputError
 from ..evolve.checkpoint import resume_settings
-from ..evolve.settings import Settings
+from ..evolve.settings import Settings, vary_option
 from ..files import claim_folder
 from ..live import serving
 from ..sim.arena import Arena, load_arena
+from ..sim.envelope import Envelope, load_envelope
 from ..tasks import TASKS
 from .evolution import run as evolve
 
@@ -38,9 +39,19 @@ class Evolved:
 
 
 def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
-         resume=None) -> Plan:
+         resume=None, envelope: str | None = None) -> Plan:
     """``given``: the ``Settings`` fields the user set (a resumed run takes the rest from its
-    checkpoint in ``resume``, a fresh one the defaults)."""
+    checkpoint in ``resume``, a fresh one the defaults). ``envelope``: the file of a fresh
+    ``--vary robot`` run's half-widths (default hardware/envelope.toml); a resumed run keeps its
+    checkpoint's unless one is given."""
+    given = dict(given)
+    if "vary" in given:
+        given["vary"] = vary_option(given["vary"])
+    robot = "robot" in given.get("vary", "").split(",")
+    if envelope is not None and not resume and not robot:
+        raise InputError("--envelope", "is the envelope of --vary robot; give that too")
+    if envelope is not None or (robot and not resume):
+        given.update(zip((f"envelope_{k}" for k in Envelope._fields), load_envelope(envelope)))
     if resume:
         if out:
             raise InputError("--out", "give --resume DIR or --out DIR, not both")
@@ -56,9 +67,9 @@ def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
 
 def run(given: dict, arena_name: str | None = None, perceptrons=None, out=None, resume=None,
         workers: int = 1, scheduler: str | None = None, progress: bool = True,
-        live_address: str | None = None) -> Evolved:
+        live_address: str | None = None, envelope: str | None = None) -> Evolved:
     """The evolution ``plan`` makes, served live at ``live_address`` if given."""
-    p = plan(given, arena_name, perceptrons, out, resume)
+    p = plan(given, arena_name, perceptrons, out, resume, envelope)
     with serving(live_address) as live:
         champ = evolve(p.settings, p.arena, p.detectors, p.out, workers, scheduler,
                        resume=p.resume, progress=progress, live=live)
@@ -71,7 +82,8 @@ def text(e: Evolved) -> str:
     # layouts): a start no program finds a lamp from gives even the elite 0 hits; the held-out
     # line is its measure
     g = champ["generation"]
-    where = (f"chosen after generation {g}, on the validation layouts" if "validation" in champ
+    lives = "validation layouts" if e.settings.varies("lamps") else "validation lives"
+    where = (f"chosen after generation {g}, on the {lives}" if "validation" in champ
              else f"the best of generation {g}; in that generation's "
              + ("life" if e.settings.trials == 1 else f"{e.settings.trials} lives"))
     lines = [f"champion ({where}: fitness {champ['fitness']:.4f}, {champ[score]} {score}, "
@@ -79,9 +91,11 @@ def text(e: Evolved) -> str:
     h = champ["held_out"]
     if "validation" in champ:
         v = champ["validation"]
-        lines.append(f"chosen from {v['candidates']} programs on {v['trials']} validation layouts: "
-                     f"mean {score} {v['mean_hits']:.2f}")
-    lines.append(f"held-out ({h['trials']} trials{', new lamp layouts' if 'layouts' in h else ''}): "
+        lines.append(f"chosen from {v['candidates']} programs on {v['trials']} {lives}: "
+                     f"mean {score} {v['mean_' + score]:.2f}")
+    new = "".join(f", {what}" for key, what in (("layouts", "new lamp layouts"),
+                                               ("robots", "robots from the envelope")) if key in h)
+    lines.append(f"held-out ({h['trials']} trials{new}): "
                  f"mean {score} {h['mean_' + score]:.2f}, mean collisions {h['mean_collisions']:.2f}")
     lines.append(f"results in {e.out}/")
     return "\n".join(lines)

@@ -35,6 +35,7 @@ class Robots(NamedTuple):
     cmd: np.ndarray          # (N, 2) the held wheel commands
     factor: np.ndarray       # (N, 2) their distortion
     travel: np.ndarray       # (N, 2) each wheel's travel
+    wheel: np.ndarray        # (N, 2) ground speed per commanded speed (``envelope``; else 1)
     clearance: np.ndarray    # a lower bound of the distance to the nearest solid
     collisions: np.ndarray
 

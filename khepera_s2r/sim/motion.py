@@ -64,16 +64,17 @@ def command(left, right, u, noisy, drive, cmd, factor):
 
 
 @jit
-def velocities(cmd, factor, travel, dt, kinematic, drive, moved):
-    """The robots' speeds v and turn rates w (N,) under the held commands and, for the
-    kinematic mode, the wheels' travel over dt and the number of pieces no longer than
-    ``piece_m`` the move is cut into (all in place, v, w and pieces in ``moved``); returns the
-    most pieces."""
+def velocities(cmd, factor, wheel, travel, dt, kinematic, drive, moved):
+    """The robots' speeds v and turn rates w (N,) under the held commands, each wheel's ground
+    speed its commanded speed times ``wheel`` (N, 2), and, for the kinematic mode, the wheels'
+    travel over dt (what the encoders count: the commanded turns) and the number of pieces no
+    longer than ``piece_m`` the move is cut into (all in place, v, w and pieces in ``moved``);
+    returns the most pieces."""
     drive, moved = Drive(*drive), MoveWork(*moved)
     unit, v, w, pieces = drive.unit, moved.v, moved.w, moved.pieces
     most = 1
     for k in range(cmd.shape[0]):
-        vl, vr = cmd[k, 0] * unit, cmd[k, 1] * unit
+        vl, vr = cmd[k, 0] * unit * wheel[k, 0], cmd[k, 1] * unit * wheel[k, 1]
         v[k] = 0.5 * (vl + vr) * factor[k, 0]
         w[k] = (vr - vl) / drive.wheel_base * factor[k, 1]
         pieces[k] = 1
@@ -136,7 +137,8 @@ def move(robots, dt, contact, was, onset, kept, drive, contacts, solids, moved, 
     robots, kept, drive, contacts = (Robots(*robots), KeptDistances(*kept), Drive(*drive),
                                      Contacts(*contacts))
     solids, moved, work = Solids(*solids), MoveWork(*moved), ContactWork(*work)
-    most = velocities(robots.cmd, robots.factor, robots.travel, dt, True, drive, moved)
+    most = velocities(robots.cmd, robots.factor, robots.wheel, robots.travel, dt, True, drive,
+                      moved)
     for i in range(most):
         nk, m = piece_start(robots, dt, i, contacts, solids, moved, work)
         if m:

@@ -118,6 +118,7 @@ class Sensors:
         self._occlusion_arg = plain(self.occlusion)
         self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
         self._noise_band = np.repeat([pr.prox_noise, pr.light_noise], 8)
+        self._plain = None   # the profile's own noise bands and unit gains, (N, 16) each
         self._frame_max = np.repeat([pr.prox_max, pr.light_max], 8).astype(float)
         self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # running [cast, hit], for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
@@ -137,7 +138,7 @@ class Sensors:
         self.shadow_clients = []
 
     # -- one frame -----------------------------------------------------------------------------
-    def update(self, clean, k, rows, spose, centre, near, solid_dist, u, cost):
+    def update(self, clean, k, rows, spose, centre, near, solid_dist, u, cost, drawn=None):
         """Model the sensors of the first k robots ``rows`` of a batch of N: sensors at spose
         (3, ., 8) (x, y, heading), centres at ``centre`` (2, .); only those flagged ``near`` can
         be within range of a solid. ``solid_dist`` (3, N, M): the centres' signed distances and
@@ -146,6 +147,7 @@ class Sensors:
         proximity (N, 8) in 0..1023 and light (N, 8) in 0..525, with multiplicative noise from
         uniform [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None.
         What the rays cast cost PyBullet is added to ``cost`` (N,), per robot, in IR rays.
+        ``drawn`` (``envelope.Drawn``): each robot's gains and noise factor, else the profile's.
 
         The stages: the IR rays to cast (``ir_rays``), their casts, their values
         (``proximity_into``); each light source's irradiance and the occlusion rays to cast
@@ -161,9 +163,16 @@ class Sensors:
                                                  self._light_arg, self._occlusion_arg, work)
         self._count("IR", m, hits)
         noisy = self.noise and u is not None
-        out = np.empty((2, clean.shape[1], 8), np.int64)
+        n = clean.shape[1]
+        out = np.empty((2, n, 8), np.int64)
+        if drawn is None:
+            if self._plain is None or len(self._plain[0]) != n:
+                self._plain = (np.tile(self._noise_band, (n, 1)), np.ones((n, 16)))
+            band, gain = self._plain
+        else:
+            band, gain = self._noise_band * drawn.noise[:, None], drawn.gain
         light_frames(k, work, self._hidden(cast) if cast else self._no_rays, rows, clean,
-                     u if noisy else self._no_noise, noisy, self._light_arg, self._noise_band,
+                     u if noisy else self._no_noise, noisy, self._light_arg, band, gain,
                      self._frame_max, out)
         return out[0], out[1]
 
@@ -231,7 +240,7 @@ def read_rows(x, y, th, clearance, solid_dist_at, seen, every, mounts, read):
 
 
 @jit
-def light_frames(k_n, work, frac, rows, clean, u, noisy, light, band, top, out):
+def light_frames(k_n, work, frac, rows, clean, u, noisy, light, band, gain, top, out):
     """``light_values`` of the robots rows[:k_n] (their terms (k_n, 8, sources), the lines and
     the first order[:frac.size] of them cast, in ``work``) into clean[1] (N, 8), then every
     robot's frames from clean into out (2, N, 8) (``quantize``)."""
@@ -239,20 +248,24 @@ def light_frames(k_n, work, frac, rows, clean, u, noisy, light, band, top, out):
     values = light_values(work.terms[:k_n], work.lines, work.order[:frac.size], frac, light)
     for a in range(k_n):
         clean[1, rows[a]] = values[a]
-    quantize(clean[0], clean[1], u, noisy, band, top, out)
+    quantize(clean[0], clean[1], u, noisy, band, gain, light.dark, top, out)
 
 
 @jit
-def quantize(prox, light, u, noisy, band, top, out):
+def quantize(prox, light, u, noisy, band, gain, dark, top, out):
     """Integer frames (2, N, 8) into ``out`` (proximity, light) of noise-free values: each
-    times 1 + band (2u - 1) when ``noisy`` (u (N, 16): proximity, then light), rounded half to
-    even, within 0..top."""
+    robot's gain (N, 16) applied (a proximity value times it, a light value's drop from
+    ``dark``), then times 1 + band (2u - 1) when ``noisy`` (band and u (N, 16): proximity, then
+    light), rounded half to even, within 0..top."""
     n = prox.shape[0]
     for k in range(n):
         for i in range(16):
             v = prox[k, i] if i < 8 else light[k, i - 8]
+            g = gain[k, i]
+            if g != 1.0:   # a unit gain leaves the value's bits as they were
+                v = v * g if i < 8 else dark - (dark - v) * g
             if noisy:
-                v = v * (1.0 + band[i] * (2.0 * u[k, i] - 1.0))
+                v = v * (1.0 + band[k, i] * (2.0 * u[k, i] - 1.0))
             v = np.rint(v)
             v = v if v >= 0 else 0.0
             v = v if v <= top[i] else top[i]

@@ -28,6 +28,7 @@ from .bullet import pb
 from ..compiled import plain
 from .contacts import ContactWork, Contacts, KeptDistances, Robots, contact_buffers, onsets
 from .dynamic import ROBOT_GROUP, Bodies
+from .envelope import Envelope, draw
 from .motion import MoveWork, command, drive_of, move, move_buffers, push_all_free, velocities
 from .sensors import Mounts, ReadRows, Sensors, read_rows, read_rows_buffers
 
@@ -50,13 +51,14 @@ class StepBuffers(NamedTuple):
 
 class World:
     def __init__(self, arena: Arena, n: int = 1, mode: str = "kinematic", noise: bool = True,
-                 physics_hz: float = 100.0, profile: Profile | None = None):
+                 physics_hz: float = 100.0, profile: Profile | None = None,
+                 envelope: Envelope | None = None):
         if mode not in MODES:
             raise InputError("mode", f"unknown motion mode {mode!r} (expected {' or '.join(MODES)})")
         if n < 1:   # the callers' own mistakes below: bugs, with their tracebacks
             raise ValueError("a world needs at least one robot")
         self.arena, self.n, self.mode, self.noise = arena, n, mode, noise
-        self.physics_hz = physics_hz
+        self.physics_hz, self.envelope = physics_hz, envelope
         self.pr = pr = profile or default_profile()
         self.client = pb.connect(pb.DIRECT)
         self.solid_ids = set(build_bodies(arena, self.client, OBSTACLE_GROUP | ROBOT_GROUP))
@@ -93,7 +95,8 @@ class World:
     # -- episode --------------------------------------------------------------------------------
     def reset(self, poses: np.ndarray, seeds: list[np.random.SeedSequence]) -> None:
         """Place the robots at poses (N, 3) = x_m, y_m, heading_deg; each robot's noise comes
-        from its own life seed (streams SENSE and MOTOR below it)."""
+        from its own life seed (streams SENSE and MOTOR below it), and so does the robot itself
+        when the world has an envelope (stream ENVELOPE, ``envelope.draw``)."""
         poses = np.asarray(poses, dtype=float).reshape(self.n, 3)
         if len(seeds) != self.n:
             raise ValueError(f"{len(seeds)} seeds for {self.n} robots")
@@ -104,6 +107,8 @@ class World:
         self.cmd = np.zeros((self.n, 2))
         self.factor = np.ones((self.n, 2))
         self.wheel_travel_m = np.zeros((self.n, 2))
+        self.drawn = draw(self.envelope, seeds) if self.envelope else None
+        self.wheel = self.drawn.wheel if self.drawn else np.ones((self.n, 2))
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
         self.ray_cost = np.zeros(self.n, np.int64)   # per robot, in IR rays (``Sensors.update``)
@@ -113,7 +118,8 @@ class World:
         self._clearance = np.zeros(self.n)
         # the arrays a kinematic life moves in place (the dynamic mode's sync replaces them)
         self._robots = plain(Robots(self.x, self.y, self.th, self.cmd, self.factor,
-                                    self.wheel_travel_m, self._clearance, self.collisions))
+                                    self.wheel_travel_m, self.wheel, self._clearance,
+                                    self.collisions))
         if self.mode == "dynamic":
             self._resolve()
             self.dyn.place(self.x, self.y, self.th)
@@ -148,7 +154,7 @@ class World:
             kept.dist[0, g], kept.dist[1, g], kept.dist[2, g] = self.geo.signed_distance(cx, cy)
             kept.at[g, 0], kept.at[g, 1] = cx, cy
         return self.sensors.update(self._clean, k, r.rows, r.spose, r.centre, r.near, kept.dist, u,
-                                   self.ray_cost)
+                                   self.ray_cost, self.drawn)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
@@ -164,7 +170,8 @@ class World:
             move(self._robots, dt, self.contact, was, onset, self._kept_arg, self._drive,
                  self._contacts, self.geo.solids_arg, moved, work)
         else:
-            velocities(self.cmd, self.factor, self.wheel_travel_m, dt, False, self._drive, moved)
+            velocities(self.cmd, self.factor, self.wheel, self.wheel_travel_m, dt, False,
+                       self._drive, moved)
             touching = self.dyn.step(self._buffers.move.v, self._buffers.move.w, dt)
             self._sync_dynamic()
             self.contact = touching | (self._clearance < 1e-4)

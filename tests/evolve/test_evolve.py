@@ -23,17 +23,20 @@ from khepera_s2r.control.variation import ramped_half_and_half
 from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.executors import evaluate_population, expected_costs, local_pool, parts
 from khepera_s2r.evolve.fitness import Life, evaluate, fitness, kept_world
-from khepera_s2r.evolve.lives import start_pose
+from khepera_s2r.evolve.lives import assess, start_pose
 from khepera_s2r.evolve.loop import Evolution, next_generation
-from khepera_s2r.evolve.settings import Settings
+from khepera_s2r.evolve.settings import Settings, vary_option
 from khepera_s2r.jobs.evolution import run
+from khepera_s2r.paths import HARDWARE, ROOT
 from khepera_s2r.sim.arena import load_arena
+from khepera_s2r.sim.envelope import load_envelope
 from khepera_s2r.sim.sensors import OCCLUSION_RAY_COST
 from khepera_s2r.sim.world import SimRobot
 
 ARENA = load_arena("paper")
 DET = load_detectors()
 SMALL = Settings(population=12, generations=3, steps=120, seed=7)
+PROGRAMS = ROOT / "khepera_s2r" / "control" / "programs"
 
 
 def test_fitness_is_the_papers():
@@ -397,3 +400,66 @@ def test_a_checkpoint_from_before_the_score_was_named_resumes_the_same(tmp_path,
         return drop(csv.DictReader(open(d / "history.csv"))), data["population"], drop(data["history"])
 
     assert timeless(old) == timeless(new) and "mean_hits" in timeless(old)[0][0]
+
+
+# ---- --vary robot: every life a robot of its own from the envelope ----------------------------
+
+ROBOT = replace(SMALL, vary="robot", **{f"envelope_{k}": v for k, v in load_envelope()._asdict().items()})
+
+
+def test_varied_robots_give_the_same_champion_with_any_workers_and_after_a_resume(tmp_path):
+    a = run(ROBOT, ARENA, DET, tmp_path / "a", workers=1, progress=False)
+    b = run(ROBOT, ARENA, DET, tmp_path / "b", workers=2, progress=False)
+    c = resumed_after_one_generation(ROBOT, ARENA, DET, tmp_path / "c")
+    assert a["program"] == b["program"] == c["program"] and a["fitness"] == b["fitness"] == c["fitness"]
+    assert history(tmp_path / "a") == history(tmp_path / "b") == history(tmp_path / "c")
+    plain = run(SMALL, ARENA, DET, tmp_path / "plain", workers=1, progress=False)
+    assert history(tmp_path / "a") != history(tmp_path / "plain")   # the robots did differ
+    # what it was evolved and chosen under is in champion.json
+    assert a["settings"]["vary"] == "robot" and a["settings"]["envelope_proximity_gain"] == 0.3
+    assert a["validation"]["trials"] == 20 and "robots" in a["held_out"]
+    assert "layouts" not in a["held_out"] and plain.get("validation") is None
+
+
+def test_vary_robot_mistakes_are_one_line(tmp_path):
+    out = tmp_path / "run"
+    _one_line_error(_cli("evolve", "--vary", "robots", "--out", out), "--vary", "'robots'")
+    _one_line_error(_cli("evolve", "--envelope", HARDWARE / "envelope.toml", "--out", out),
+                    "--envelope", "--vary robot")
+    _one_line_error(_cli("assess", PROGRAMS / "avoider.sexp", "--vary",
+                         "lamps,robot", "--task", "avoid"), "--vary", "lamp task")
+    assert not out.exists()
+    with pytest.raises(InputError, match="varies something"):
+        replace(SMALL, vary="robot")
+    with pytest.raises(InputError, match="only with --vary robot"):
+        replace(ROBOT, vary="lamps")
+    assert vary_option("robot, lamps") == "lamps,robot" and vary_option("none") == "none"
+
+
+def test_resume_keeps_its_envelope_and_refuses_another(tmp_path):
+    d = tmp_path / "r"
+    assert _cli("evolve", *TINY_ARGS, "--vary", "robot", "--generations", 2, "--out", d).returncode == 0
+    wider = tmp_path / "wider.toml"
+    wider.write_text((HARDWARE / "envelope.toml").read_text().replace("speed = 0.08", "speed = 0.2"))
+    _one_line_error(_cli("evolve", "--resume", d, "--envelope", wider), "--envelope-speed 0.2",
+                    "has 0.08")
+    done = _cli("evolve", "--resume", d, "--generations", 3, "--quiet")
+    assert done.returncode == 0, done.stderr
+    ref = run(replace(TINY, vary="robot", **{f"envelope_{k}": v for k, v in
+                                             load_envelope()._asdict().items()}),
+              ARENA, DET, tmp_path / "ref", progress=False)
+    assert json.loads((d / "champion.json").read_text())["program"] == ref["program"]
+    assert history(d) == history(tmp_path / "ref")
+
+
+def test_assess_lives_each_held_out_life_on_a_robot_of_its_own(cli):
+    shuttle = PROGRAMS / "light_shuttle.sexp"
+    args = (shuttle, "--trials", 4, "--steps", 300, "--random", 3, "--workers", 1, "--json")
+    varied, plain = (json.loads(cli("assess", *args, *more).stdout) for more in
+                     (("--vary", "robot"), ()))
+    assert varied["robots"].startswith("each life's own") and plain["robots"] == "the profile's"
+    got = assess([Program.load(shuttle)], DET, ARENA, 300, 0, 4, envelope=load_envelope())
+    assert varied["rows"][0]["hits"] == got["score"][0].tolist()
+    assert varied["rows"][0]["collisions"] == got["collisions"][0].tolist()
+    assert (varied["rows"][0]["hits"], varied["rows"][0]["collisions"]) != \
+        (plain["rows"][0]["hits"], plain["rows"][0]["collisions"])

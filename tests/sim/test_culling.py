@@ -113,9 +113,9 @@ def test_evaluate_keeps_its_world_and_gives_the_same_lives():
     life = fitness.Life(ARENA, 150)
     det = load_detectors()
     first = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
-    kept = fitness._local.worlds[(ARENA, 6, True)]
+    kept = fitness._local.worlds[(ARENA, 6, True, None)]
     second = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))
-    assert fitness._local.worlds[(ARENA, 6, True)] is kept
+    assert fitness._local.worlds[(ARENA, 6, True, None)] is kept
     fitness._local.worlds.clear()
     kept.close()
     fresh = fitness.evaluate(progs, det, life, (0.2, 0.2, 45.0), seeds, record=(0, 5))

@@ -227,10 +227,27 @@ def test_quantizing_is_the_numpy_formula():
     band = np.repeat([PR.prox_noise, PR.light_noise], 8)
     top = np.repeat([PR.prox_max, PR.light_max], 8).astype(float)
     out = np.empty((2, 300, 8), np.int64)
-    quantize(prox, light, u, True, band, top, out)
+    quantize(prox, light, u, True, np.tile(band, (300, 1)), np.ones((300, 16)), PR.light_dark, top,
+             out)
     noisy = np.concatenate([prox, light], axis=1) * (1.0 + band * (2.0 * u - 1.0))
     want = np.minimum(np.maximum(np.rint(noisy), 0), top).astype(np.int64)
     assert np.array_equal(np.concatenate([out[0], out[1]], axis=1), want)
+
+
+def test_quantizing_applies_each_robots_gains_and_noise():
+    """The envelope's robots (``sim.envelope``): a proximity value times its gain, a light
+    value's drop from dark times its gain, each robot's own noise band."""
+    prox, light = np.abs(spread(300, 8)) * 300, PR.light_dark - np.abs(spread(300, 8)) * 200
+    u = RNG.random((300, 16))
+    gain, scale = 0.7 + 0.6 * RNG.random((300, 16)), 1 + RNG.random((300, 1))
+    band = np.repeat([PR.prox_noise, PR.light_noise], 8) * scale
+    top = np.repeat([PR.prox_max, PR.light_max], 8).astype(float)
+    out = np.empty((2, 300, 8), np.int64)
+    quantize(prox, light, u, True, band, gain, PR.light_dark, top, out)
+    gained = np.concatenate([prox * gain[:, :8], PR.light_dark - (PR.light_dark - light) * gain[:, 8:]],
+                            axis=1)
+    want = np.minimum(np.maximum(np.rint(gained * (1.0 + band * (2.0 * u - 1.0))), 0), top)
+    assert np.array_equal(np.concatenate([out[0], out[1]], axis=1), want.astype(np.int64))
 
 
 # ---- the sense command -------------------------------------------------------------------------
