@@ -154,6 +154,9 @@ def _evolution_commands(add) -> None:
                     "on validation lives (default none: the arena and robot as they are)")
     sp.add_argument("--envelope", metavar="FILE", help="what --vary robot varies, and how far "
                     "(default hardware/envelope.toml)")
+    sp.add_argument("--validate-dynamic", type=int, metavar="N",
+                    help="choose the champion with N of its 20 validation lives also lived in the "
+                    "dynamic mode (the URDF in Bullet), their fitness in the mean (default 0)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",

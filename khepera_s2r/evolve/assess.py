@@ -117,25 +117,28 @@ def assessment_text(result: dict) -> str:
 def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
              workers: int = 1, vary: str = "none", period_s: float = 0.1,
              task: str = "lamps", envelope=None) -> dict:
-    """The same held-out lives (starts, seeds, layouts, robots) in three worlds: the kinematic mode at
+    """The same held-out lives (starts, seeds, layouts) in three worlds: the kinematic mode at
     ``period_s`` (what evolution sees), the dynamic mode at ``period_s``, and the kinematic mode
     at the period the deploy plan runs at the slowest baud, for the same seconds of life (fewer
-    steps). No random programs: hundreds of dynamic lives would cost minutes."""
+    steps); with an ``envelope`` (--vary robot) a fourth, the kinematic mode with every life on a
+    robot of its own. No random programs: hundreds of dynamic lives would cost minutes."""
     seconds = steps * period_s
     plan = plan_step(period_s, TRANSFER_BAUD, seconds)
     slow_steps = max(1, round(seconds / plan.period_s))
-    worlds = [("kinematic", period_s, steps), ("dynamic", period_s, steps),
-              ("kinematic", plan.period_s, slow_steps)]
-    runs = [assessment(programs, names, detectors, arena, n, seed, trials, 0, workers, vary,
-                       period_s=p, task=task, mode=mode, envelope=envelope)
-            for mode, p, n in worlds]
-    keys = ("kinematic", "dynamic", "deploy_period")
+    worlds = {"kinematic": ("kinematic", period_s, steps, None),
+              "dynamic": ("dynamic", period_s, steps, None),
+              "deploy_period": ("kinematic", plan.period_s, slow_steps, None)}
+    if envelope is not None:   # the kinematic world again, every life on a robot of its own
+        worlds["robots"] = ("kinematic", period_s, steps, envelope)
+    runs = {key: assessment(programs, names, detectors, arena, n, seed, trials, 0, workers, vary,
+                            period_s=p, task=task, mode=mode, envelope=env)
+            for key, (mode, p, n, env) in worlds.items()}
     score = TASKS[task].score_name
     rows = []
     for i, (name, prog) in enumerate(zip(names, programs)):
         row = {"name": name, "program": str(prog)}
-        base = runs[0]["rows"][i]
-        for key, run in zip(keys, runs):
+        base = runs["kinematic"]["rows"][i]
+        for key, run in runs.items():
             r = run["rows"][i]
             row[key] = {k: r[k] for k in (f"mean_{score}", "mean_collisions", score, "collisions")}
             if key != "kinematic":
@@ -143,8 +146,9 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
                              r[f"mean_{k}"] / base[f"mean_{k}"] for k in (score, "collisions")}
         rows.append(row)
     return {"arena": arena.name, "task": task, "score": score,
-            "layouts": runs[0]["layouts"], "robots": runs[0]["robots"], "trials": trials, "seed": seed, "seconds": seconds,
-            "worlds": {k: {"mode": m, "period_s": p, "steps": n} for k, (m, p, n) in zip(keys, worlds)},
+            "layouts": runs["kinematic"]["layouts"], "trials": trials, "seed": seed, "seconds": seconds,
+            "worlds": {k: {"mode": m, "period_s": p, "steps": n, "robots": _robots(env)}
+                       for k, (m, p, n, env) in worlds.items()},
             "deploy_baud": TRANSFER_BAUD, "rows": rows}
 
 
@@ -152,20 +156,24 @@ def transfer_text(result: dict) -> str:
     w, score = result["worlds"], result["score"]
     short = score[:5]   # a column's width: "hits", "cells"
     where = _where(result)
-    heads = [f"kinematic {w['kinematic']['period_s']:g} s", f"dynamic {w['dynamic']['period_s']:g} s",
+    heads = [f"dynamic {w['dynamic']['period_s']:g} s",
              f"{w['deploy_period']['period_s']:g} s, {result['deploy_baud']}-baud plan"]
+    others = ["dynamic", "deploy_period"] + (["robots"] if "robots" in w else [])
+    if "robots" in w:
+        heads.append("robots from the envelope")
     pct = lambda v: "-" if v is None else f"{v:.0%}"   # noqa: E731
     lines = [f"{result['trials']} held-out lives of {result['seconds']:g} s in {where} (seed "
              f"{result['seed']}), the same lives in each world; {w['deploy_period']['steps']} steps "
              f"at {w['deploy_period']['period_s']:g} s; ratios to kinematic",
-             f"{'':<36} {heads[0]:^14} |{heads[1]:^26} |{heads[2]:^26}".rstrip(),
+             (f"{'':<36} {'kinematic ' + format(w['kinematic']['period_s'], 'g') + ' s':^14} |"
+              + "".join(f"{h:^26} |" for h in heads))[:-2].rstrip(),
              (f"{'program':<36} {short:>7}{'coll':>7} |"
-              + f"{short:>7}{'coll':>7}{short + '%':>6}{'coll%':>6} |" * 2)[:-2]]
+              + f"{short:>7}{'coll':>7}{short + '%':>6}{'coll%':>6} |" * len(heads))[:-2]]
     for row in result["rows"]:
         name = row["name"] if len(row["name"]) <= 36 else "..." + row["name"][-33:]
         k = row["kinematic"]
         line = f"{name:<36} {k['mean_' + score]:>7.2f}{k['mean_collisions']:>7.2f} |"
-        for c in (row["dynamic"], row["deploy_period"]):
+        for c in (row[key] for key in others):
             line += (f"{c['mean_' + score]:>7.2f}{c['mean_collisions']:>7.2f}"
                      f"{pct(c[score + '_ratio']):>6}{pct(c['collisions_ratio']):>6} |")
         lines.append(line[:-2])

@@ -20,7 +20,7 @@ from ..sim.arena import Arena
 from ..tasks import REARM_RADIUS_M
 from .executors import evaluate_population
 from .fitness import Life
-from .settings import Settings
+from .settings import VALIDATION_TRIALS, Settings  # noqa: F401  (where the loop takes it)
 
 # purposes of random streams below a generation
 POSE, LIFE, OPS, LAYOUT = 0, 1, 2, 3
@@ -31,8 +31,6 @@ INIT, HELD_OUT, VALIDATION = 1_000_000, 1_000_001, 1_000_003   # streams outside
 # open": OPEN_WALL_M from walls, and their lives start OPEN_START_M from every lamp.
 LAYOUT_WALL_M, LAYOUT_APART_M = 0.15, 0.4
 OPEN_WALL_M, OPEN_START_M = 0.25, 0.4
-# Champion selection scores its candidates on VALIDATION_TRIALS layouts evolution never saw.
-VALIDATION_TRIALS = 20
 
 
 def start_pose(arena: Arena, ss: np.random.SeedSequence, clearance_m: float = 0.1,
@@ -129,13 +127,14 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
            seed: int, trials: int = 20, period_s: float = 0.1, executor=None,
            workers: int = 1, vary: str = "none", lives=None, track: bool = False,
            task: str = "lamps", mode: str = "kinematic", envelope=None) -> dict:
-    """The task's count (``hits``) and collisions (programs, trials) on held-out trials
+    """The task's count (``score``), collisions and fitness (programs, trials) on held-out trials
     (``held_out_lives``, or the given ``lives``); with ``track`` also the step of the first hit
     (-1: none), the distance to the nearest lamp per step (programs, trials, steps + 1) and each
     start's lamp distance. ``envelope``: each life's robot drawn from it (``sim.envelope``)."""
     lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
     n, trials = len(programs), len(lives)
-    out = {"score": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int)}
+    out = {"score": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int),
+           "fitness": np.zeros((n, trials))}
     if track:
         out.update(first_hit=np.zeros((n, trials), int), distance=np.zeros((n, trials, steps + 1)),
                    start_distance=np.zeros(trials))
@@ -151,6 +150,7 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
         for j, k in enumerate(ks):
             part = slice(j * n, (j + 1) * n)
             out["score"][:, k], out["collisions"][:, k] = res.score[part], res.collisions[part]
+            out["fitness"][:, k] = res.fitness[part]
             if track:
                 out["distance"][:, k] = res.distance[part]
                 if res.first_hit is None:   # a task without lamp hits

@@ -22,7 +22,7 @@ from ..sim.arena import Arena
 from ..tasks import TASKS
 from .checkpoint import CHECKPOINT, Generation, read_checkpoint, saved_settings, write_checkpoint
 from .executors import evaluate_population, expected_costs
-from .fitness import Life, Results, evaluate, fitness
+from .fitness import Life, Results, evaluate
 from .lives import INIT, OPS, VALIDATION_TRIALS, assess, generation_lives, validation_lives
 from .settings import Settings
 
@@ -153,20 +153,34 @@ class Evolution:
 
     def select(self) -> tuple[Program, dict]:
         """The candidate with the best mean fitness on the validation lives (new lamp layouts with
-        --vary lamps, each life's own robot with --vary robot), and its scores."""
+        --vary lamps, each life's own robot with --vary robot; the first ``validate_dynamic`` of
+        them lived again in the dynamic mode), and its scores."""
         s = self.settings
         cands = self.candidates()
+        lives = validation_lives(s.seed, self.arena, layouts=s.varies("lamps"))
         val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
-                     s.period_s, self.executor, self.workers, task=s.task,
-                     lives=validation_lives(s.seed, self.arena, layouts=s.varies("lamps")),
+                     s.period_s, self.executor, self.workers, task=s.task, lives=lives,
                      envelope=s.envelope)
-        f = fitness(val["collisions"], val["score"], s.steps).mean(axis=1)
-        b = int(np.argsort(f, kind="stable")[0])
+        f = val["fitness"]   # the task's own, life by life
         score = TASKS[s.task].score_name
+        dyn = {}
+        if s.validate_dynamic:   # the first lives again in the other physics, in the same mean
+            d = assess(cands, self.detectors, self.arena, s.steps, s.seed, s.validate_dynamic,
+                       s.period_s, self.executor, self.workers, task=s.task,
+                       lives=lives[:s.validate_dynamic], mode="dynamic", envelope=s.envelope)
+            f = np.concatenate([f, d["fitness"]], axis=1)
+        f = f.mean(axis=1)
+        b = int(np.argsort(f, kind="stable")[0])
+        if s.validate_dynamic:
+            dyn = {"dynamic_trials": s.validate_dynamic,
+                   f"dynamic_mean_{score}": float(d["score"][b].mean()),
+                   "dynamic_mean_collisions": float(d["collisions"][b].mean()),
+                   f"candidate_dynamic_mean_{score}": d["score"].mean(axis=1).round(3).tolist()}
         return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": float(f[b]),
                           f"mean_{score}": float(val["score"][b].mean()),
                           "mean_collisions": float(val["collisions"][b].mean()),
-                          f"candidate_mean_{score}": val["score"].mean(axis=1).round(3).tolist()}
+                          f"candidate_mean_{score}": val["score"].mean(axis=1).round(3).tolist(),
+                          **dyn}
 
     def room(self, g: int) -> Arena:
         """The arena (lamp layout) of generation g's first trial."""

@@ -9,6 +9,8 @@ from ..errors import InputError
 from ..sim.envelope import Envelope
 from ..tasks import TASKS
 
+VALIDATION_TRIALS = 20   # champion selection scores its candidates on this many unseen lives
+
 # what a run varies between lives: lamp layouts (every generation), the robot (every life), both
 VARY = ("none", "lamps", "robot", "lamps,robot")
 
@@ -40,6 +42,8 @@ class Settings:
     vary: str = "none"           # "lamps": a new lamp layout every generation; "robot": the
                                  # envelope below, a robot of its own every life
     trials: int = 1              # lives per program per generation; fitness is their mean
+    validate_dynamic: int = 0    # of the champion's validation lives, this many also lived in
+                                 # the dynamic mode (the other physics), their fitness in the mean
     # the envelope's half-widths (``sim.envelope``), from hardware/envelope.toml with --vary robot
     envelope_speed: float = 0.0
     envelope_asymmetry: float = 0.0
@@ -56,6 +60,9 @@ class Settings:
             raise InputError("settings", "must be a positive number of seconds", "period_s")
         if self.vary not in VARY:
             raise InputError("--vary", f"{self.vary!r} is not one of {', '.join(VARY)}")
+        if not 0 <= self.validate_dynamic <= VALIDATION_TRIALS:
+            raise InputError("--validate-dynamic", f"must be in 0..{VALIDATION_TRIALS} (the "
+                             "validation lives)")
         if abs(self.reproduction + self.crossover + self.mutation - 1.0) > 1e-9:
             raise InputError("settings", "reproduction + crossover + mutation must add up to 1")
         if not 0 < self.keep <= 1:

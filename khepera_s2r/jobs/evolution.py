@@ -110,7 +110,7 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
     s = evo.settings
     champ, last = evo.champion()
     validation = None
-    if s.vary != "none":   # chosen on validation lives (layouts, robots), tested on a third set
+    if s.vary != "none" or s.validate_dynamic:   # chosen on validation lives, tested on a third set
         champ, validation = evo.select()
     held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
                   s.period_s, evo.executor, evo.workers, vary=s.vary, task=s.task,

@@ -92,7 +92,9 @@ def text(e: Evolved) -> str:
     if "validation" in champ:
         v = champ["validation"]
         lines.append(f"chosen from {v['candidates']} programs on {v['trials']} {lives}: "
-                     f"mean {score} {v['mean_' + score]:.2f}")
+                     f"mean {score} {v['mean_' + score]:.2f}" + (
+                         f"; {v['dynamic_trials']} of them in the dynamic mode: mean {score} "
+                         f"{v['dynamic_mean_' + score]:.2f}" if "dynamic_trials" in v else ""))
     new = "".join(f", {what}" for key, what in (("layouts", "new lamp layouts"),
                                                ("robots", "robots from the envelope")) if key in h)
     lines.append(f"held-out ({h['trials']} trials{new}): "

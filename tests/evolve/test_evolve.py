@@ -23,7 +23,7 @@ from khepera_s2r.control.variation import ramped_half_and_half
 from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.executors import evaluate_population, expected_costs, local_pool, parts
 from khepera_s2r.evolve.fitness import Life, evaluate, fitness, kept_world
-from khepera_s2r.evolve.lives import assess, start_pose
+from khepera_s2r.evolve.lives import assess, start_pose, validation_lives
 from khepera_s2r.evolve.loop import Evolution, next_generation
 from khepera_s2r.evolve.settings import Settings, vary_option
 from khepera_s2r.jobs.evolution import run
@@ -404,7 +404,8 @@ def test_a_checkpoint_from_before_the_score_was_named_resumes_the_same(tmp_path,
 
 # ---- --vary robot: every life a robot of its own from the envelope ----------------------------
 
-ROBOT = replace(SMALL, vary="robot", **{f"envelope_{k}": v for k, v in load_envelope()._asdict().items()})
+ROBOT_WIDTHS = {f"envelope_{k}": v for k, v in load_envelope()._asdict().items()}
+ROBOT = replace(SMALL, vary="robot", **ROBOT_WIDTHS)
 
 
 def test_varied_robots_give_the_same_champion_with_any_workers_and_after_a_resume(tmp_path):
@@ -445,9 +446,7 @@ def test_resume_keeps_its_envelope_and_refuses_another(tmp_path):
                     "has 0.08")
     done = _cli("evolve", "--resume", d, "--generations", 3, "--quiet")
     assert done.returncode == 0, done.stderr
-    ref = run(replace(TINY, vary="robot", **{f"envelope_{k}": v for k, v in
-                                             load_envelope()._asdict().items()}),
-              ARENA, DET, tmp_path / "ref", progress=False)
+    ref = run(replace(TINY, vary="robot", **ROBOT_WIDTHS), ARENA, DET, tmp_path / "ref", progress=False)
     assert json.loads((d / "champion.json").read_text())["program"] == ref["program"]
     assert history(d) == history(tmp_path / "ref")
 
@@ -463,3 +462,39 @@ def test_assess_lives_each_held_out_life_on_a_robot_of_its_own(cli):
     assert varied["rows"][0]["collisions"] == got["collisions"][0].tolist()
     assert (varied["rows"][0]["hits"], varied["rows"][0]["collisions"]) != \
         (plain["rows"][0]["hits"], plain["rows"][0]["collisions"])
+
+
+def test_dynamic_validation_lives_join_the_champions_choice(tmp_path):
+    s = replace(SMALL, validate_dynamic=2)
+    champ = run(s, ARENA, DET, tmp_path / "a", workers=1, progress=False)
+    evo = Evolution(s, ARENA, DET, tmp_path / "a")
+    evo.resume()
+    cands = evo.candidates()
+    lives = validation_lives(s.seed, ARENA, layouts=False)
+    kin = assess(cands, DET, ARENA, s.steps, s.seed, lives=lives)
+    dyn = assess(cands, DET, ARENA, s.steps, s.seed, lives=lives[:2], mode="dynamic")
+    f = np.concatenate([fitness(kin["collisions"], kin["score"], s.steps),
+                        fitness(dyn["collisions"], dyn["score"], s.steps)], axis=1).mean(axis=1)
+    assert champ["program"] == str(cands[int(np.argmin(f))])
+    v = champ["validation"]
+    assert v["dynamic_trials"] == 2 and v["candidate_dynamic_mean_hits"] == \
+        dyn["score"].mean(axis=1).round(3).tolist()
+    assert v["fitness"] == pytest.approx(f.min())
+    with pytest.raises(InputError, match="validate-dynamic"):
+        replace(SMALL, validate_dynamic=21)
+
+
+def test_an_avoid_run_on_varied_robots_is_chosen_by_its_own_fitness(tmp_path):
+    r = _cli("evolve", *TINY_ARGS, "--generations", 3, "--task", "avoid", "--vary", "robot",
+             "--out", tmp_path / "a")
+    assert r.returncode == 0, r.stderr
+    champ = json.loads((tmp_path / "a" / "champion.json").read_text())
+    v = champ["validation"]
+    assert "mean cells" in r.stdout and champ["cells"] == v["mean_cells"]
+    evo = Evolution(replace(TINY, task="avoid", vary="robot", **ROBOT_WIDTHS), ARENA, DET, tmp_path / "a")
+    evo.resume()
+    got = assess(evo.candidates(), DET, ARENA, TINY.steps, TINY.seed, task="avoid",
+                 lives=validation_lives(TINY.seed, ARENA, layouts=False), envelope=load_envelope())
+    cells = 100   # the avoid task's grid on the paper arena: 10 cm cells (tasks.CELL_M)
+    f = ((2 * got["collisions"] + cells - got["score"]) / cells).mean(axis=1)
+    assert v["fitness"] == pytest.approx(f.min())

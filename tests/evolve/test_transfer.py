@@ -34,9 +34,11 @@ def test_transfer_columns_are_plain_assess_in_each_world_bit_for_bit(cli):
     """Kinematic: plain ``assess`` (random programs beside change nothing); dynamic: ``assess
     --mode dynamic``; the deploy column: ``assess --period 0.15`` for the same 6 s (40 steps)."""
     t = _json(cli("assess", SHUTTLE, SEEKER, "--transfer", *TINY))
-    assert t["worlds"] == {"kinematic": {"mode": "kinematic", "period_s": 0.1, "steps": 60},
-                           "dynamic": {"mode": "dynamic", "period_s": 0.1, "steps": 60},
-                           "deploy_period": {"mode": "kinematic", "period_s": 0.15, "steps": 40}}
+    own = "the profile's"
+    assert t["worlds"] == {"kinematic": {"mode": "kinematic", "period_s": 0.1, "steps": 60, "robots": own},
+                           "dynamic": {"mode": "dynamic", "period_s": 0.1, "steps": 60, "robots": own},
+                           "deploy_period": {"mode": "kinematic", "period_s": 0.15, "steps": 40,
+                                             "robots": own}}
     plain = _json(cli("assess", SHUTTLE, SEEKER, "--random", 2, *TINY))
     assert plain["rows"][-1]["program"] is None   # the random programs' row
     assert [(r["kinematic"]["hits"], r["kinematic"]["collisions"]) for r in t["rows"]] \
@@ -52,6 +54,21 @@ def test_transfer_columns_are_plain_assess_in_each_world_bit_for_bit(cli):
         k, d = r["kinematic"], r["dynamic"]
         want = None if not k["mean_hits"] else d["mean_hits"] / k["mean_hits"]
         assert d["hits_ratio"] == want
+
+
+def test_with_vary_robot_a_fourth_column_is_assess_vary_robot_on_the_same_lives(cli):
+    drawn_args = tuple("lamps,robot" if a == "lamps" else a for a in TINY)
+    t = _json(cli("assess", SHUTTLE, SEEKER, "--transfer", *drawn_args))
+    assert t["worlds"]["robots"]["robots"].startswith("each life's own, from the envelope speed 0.08")
+    assert t["worlds"]["kinematic"]["robots"] == "the profile's"
+    drawn = _json(cli("assess", SHUTTLE, SEEKER, "--random", 0, *drawn_args))
+    assert [(r["robots"]["hits"], r["robots"]["collisions"]) for r in t["rows"]] == _counts(drawn["rows"])
+    plain = _json(cli("assess", SHUTTLE, SEEKER, "--transfer", *TINY))
+    for r, p in zip(t["rows"], plain["rows"]):   # the other worlds stay the profile's robot's
+        assert all(r[k] == p[k] for k in ("kinematic", "dynamic", "deploy_period"))
+    text = cli("assess", SHUTTLE, SEEKER, "--transfer", *drawn_args[:-1]).stdout
+    assert "robots from the envelope" in text.splitlines()[1]
+    assert len(text.splitlines()[3].split("|")) == 4
 
 
 def test_transfer_text_is_one_row_per_program(cli):
