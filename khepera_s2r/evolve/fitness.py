@@ -89,11 +89,16 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
         dist = np.full((n, life.steps + 1), np.nan)
         if len(lamps.lamps):
             dist[:, 0] = lamps.distances(world.x, world.y).min(axis=1)
+    clock = Clock.of(life, world)
     for t in range(life.steps):
         prox, light = world.read()
+        early = world.advance(clock.latency(t)).collision if clock.timed else False
         speeds = batch.act(states, detectors.masks(prox, light), moves.next())
+        if clock.timed:   # a life that has lived its seconds stands still
+            speeds[t >= clock.ends] = 0
         world.drive(speeds[:, 0], speeds[:, 1])
-        task.step(world.x, world.y, world.advance(life.period_s).collision)
+        late = world.advance(clock.rest(t)).collision
+        task.step(world.x, world.y, early | late)
         if rec:
             paths[:, t + 1] = world.poses()[rec]
         if track:
@@ -103,8 +108,46 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     lamp_hits = track and isinstance(task, LampTask)   # a first hit is the lamp task's
     if life.mode == "dynamic":
         world.close()
+    if track and clock.timed:   # steps of each robot's period, told in steps of the life's
+        first = np.where(first >= 0, np.rint(first * clock.factor), -1).astype(int)
+        dist = clock.on_life_grid(dist)
     return Results(task.score.copy(), world.collisions.copy(),
-                   task.fitness(world.collisions, life.steps),
+                   task.fitness(world.collisions, clock.ends if clock.timed else life.steps),
                    {i: paths[k] for k, i in enumerate(rec)},
                    first if lamp_hits else None, dist if track else None, world.ray_cost.copy())
+
+
+@dataclass(frozen=True)
+class Clock:
+    """Each robot's control period and read latency: the life's period for all, or, with an
+    envelope that varies timing, each drawn robot's (its period times its factor, as many seconds
+    of life, so fewer steps: ``ends``). A timed step reads, lets the latency pass on the old
+    command, then drives for the rest of the period."""
+
+    period_s: float | np.ndarray
+    timed: bool = False
+    factor: np.ndarray | None = None    # (N,) each robot's period over the life's
+    latency_s: np.ndarray | None = None
+    ends: np.ndarray | None = None      # (N,) the step each robot's life ends at
+
+    @classmethod
+    def of(cls, life: Life, world: World) -> "Clock":
+        env = life.envelope
+        if env is None or not (env.period or env.latency_s):
+            return cls(life.period_s)
+        dt = life.period_s * world.drawn.period
+        return cls(dt, True, world.drawn.period, np.minimum(world.drawn.latency_s, dt / 2),
+                   np.rint(life.steps / world.drawn.period).astype(int))
+
+    def latency(self, t: int) -> np.ndarray:
+        return np.where(t < self.ends, self.latency_s, 0.0)
+
+    def rest(self, t: int):
+        return self.period_s if not self.timed else self.period_s - self.latency(t)
+
+    def on_life_grid(self, dist: np.ndarray) -> np.ndarray:
+        """Per-step distances (N, steps + 1) of each robot's own steps, at the life's steps
+        (a robot stands still once its life ends, so its last value holds)."""
+        steps = np.arange(dist.shape[1])
+        return np.stack([np.interp(steps / f, steps, d) for f, d in zip(self.factor, dist)])
 

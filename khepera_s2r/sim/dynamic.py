@@ -100,9 +100,10 @@ class Bodies:
             for j in self.wheels:
                 pb.resetJointState(b, j, 0.0, 0.0, physicsClientId=c)
 
-    def step(self, v, w, dt: float) -> np.ndarray:
-        """Drive the wheels at the speeds that give (v, w) and let dt pass in physics steps;
-        which robots touched a solid within TOUCH_M at the end of any of them."""
+    def step(self, v, w, dt: np.ndarray) -> np.ndarray:
+        """Drive the wheels at the speeds that give (v, w) and let each robot's dt (N,) pass in
+        physics steps (at least one, unless dt is 0); which robots touched a solid within TOUCH_M
+        at the end of any of them."""
         pr = self.pr
         half_b = pr.wheel_base_m / 2
         wl, wr = (v - w * half_b) / pr.wheel_radius_m, (v + w * half_b) / pr.wheel_radius_m
@@ -112,8 +113,11 @@ class Bodies:
                                         forces=[MOTOR_TORQUE_N_M] * 2, physicsClientId=c)
         touching = np.zeros(self.n, bool)
         solids = self.solids
-        for _ in range(max(1, int(round(dt * self.physics_hz)))):
+        steps = [max(1, int(round(d * self.physics_hz))) if d > 0 else 0 for d in dt]
+        for i in range(max(steps)):
             for c, k, b in self.worlds:
+                if i >= steps[k]:
+                    continue
                 pb.stepSimulation(physicsClientId=c)
                 if not touching[k]:   # the body's contacts: the skids and wheels never reach a solid
                     touching[k] = any(cp[2] in solids and cp[8] < TOUCH_M for cp in

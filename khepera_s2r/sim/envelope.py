@@ -22,6 +22,8 @@ class Envelope(NamedTuple):
     proximity_gain: float = 0.0   # IR readings x (1 +- this)
     light_gain: float = 0.0       # the light reading's drop from dark x (1 +- this)
     noise: float = 0.0            # the noise bands x (1 + U(0, noise))
+    period: float = 0.0           # the control period x (1 + U(0, period)), the life as long
+    latency_s: float = 0.0        # a frame's age when the program acts on it: U(0, this)
 
 
 class Drawn(NamedTuple):
@@ -29,31 +31,38 @@ class Drawn(NamedTuple):
     wheel: np.ndarray    # (N, 2) ground speed per commanded speed, left and right
     gain: np.ndarray     # (N, 16) proximity then light gains
     noise: np.ndarray    # (N,) the noise bands' factor
+    period: np.ndarray   # (N,) the control period's factor
+    latency_s: np.ndarray  # (N,) seconds between a read and the drive it decides
 
 
 def load_envelope(path: str | Path | None = None) -> Envelope:
     """The half-widths in an envelope file (``hardware/envelope.toml`` by default), checked."""
     path = path or data_file(HARDWARE, "envelope.toml")
     data = Fields(load_toml(path), path)
-    data.reject_unknown({"wheels", "sensors"})
-    wheels, sensors = data.table("wheels"), data.table("sensors")
+    wheels, sensors, timing = data.table("wheels"), data.table("sensors"), data.table("timing")
+    data.reject_unknown({"wheels", "sensors", "timing"})
     wheels.reject_unknown({"speed", "asymmetry"})
     sensors.reject_unknown({"proximity_gain", "light_gain", "noise"})
+    timing.reject_unknown({"period", "latency_s"})
     return Envelope(wheels.number("speed", lo=0, hi=0.5), wheels.number("asymmetry", lo=0, hi=0.5),
                     sensors.number("proximity_gain", lo=0, hi=0.9),
-                    sensors.number("light_gain", lo=0, hi=0.9), sensors.number("noise", lo=0, hi=10))
+                    sensors.number("light_gain", lo=0, hi=0.9), sensors.number("noise", lo=0, hi=10),
+                    timing.number("period", lo=0, hi=1), timing.number("latency_s", lo=0, hi=0.1))
 
 
 def draw(env: Envelope, seeds: list[np.random.SeedSequence]) -> Drawn:
     """One robot per life seed, each from its ENVELOPE stream, its values drawn in one order."""
     n = len(seeds)
-    wheel, gain, noise = np.ones((n, 2)), np.ones((n, 16)), np.ones(n)
+    wheel, gain, noise, period, latency = (np.ones((n, 2)), np.ones((n, 16)), np.ones(n),
+                                           np.ones(n), np.zeros(n))
     for k, s in enumerate(seeds):
-        u = np.random.Generator(np.random.PCG64(child(s, ENVELOPE))).random(5)
+        u = np.random.Generator(np.random.PCG64(child(s, ENVELOPE))).random(7)
         speed = 1 + env.speed * (2 * u[0] - 1)
         a = env.asymmetry * (2 * u[1] - 1)
         wheel[k] = speed * (1 - a), speed * (1 + a)
         gain[k, :8] = 1 + env.proximity_gain * (2 * u[2] - 1)
         gain[k, 8:] = 1 + env.light_gain * (2 * u[3] - 1)
         noise[k] = 1 + env.noise * u[4]
-    return Drawn(wheel, gain, noise)
+        period[k] = 1 + env.period * u[5]
+        latency[k] = env.latency_s * u[6]
+    return Drawn(wheel, gain, noise, period, latency)

@@ -67,7 +67,7 @@ def command(left, right, u, noisy, drive, cmd, factor):
 def velocities(cmd, factor, wheel, travel, dt, kinematic, drive, moved):
     """The robots' speeds v and turn rates w (N,) under the held commands, each wheel's ground
     speed its commanded speed times ``wheel`` (N, 2), and, for the kinematic mode, the wheels'
-    travel over dt (what the encoders count: the commanded turns) and the number of pieces no
+    travel over each robot's dt (N,) (what the encoders count: the commanded turns) and the number of pieces no
     longer than ``piece_m`` the move is cut into (all in place, v, w and pieces in ``moved``);
     returns the most pieces."""
     drive, moved = Drive(*drive), MoveWork(*moved)
@@ -80,8 +80,8 @@ def velocities(cmd, factor, wheel, travel, dt, kinematic, drive, moved):
         pieces[k] = 1
         if kinematic:
             for side in range(2):
-                travel[k, side] = travel[k, side] + cmd[k, side] * unit * dt
-            pieces[k] = np.int64(max(1.0, np.ceil(abs(v[k]) * dt / drive.piece_m)))
+                travel[k, side] = travel[k, side] + cmd[k, side] * unit * dt[k]
+            pieces[k] = np.int64(max(1.0, np.ceil(abs(v[k]) * dt[k] / drive.piece_m)))
         most = max(most, pieces[k])
     return most
 
@@ -95,7 +95,7 @@ def arc_piece(x, y, th, v, w, dt, pieces, i, rows, x0, y0, chord):
     for j in range(x.shape[0]):
         if pieces[j] <= i:
             continue
-        h = dt / pieces[j]
+        h = dt[j] / pieces[j]
         half = 0.5 * w[j] * h
         z = np.pi * (half / np.pi)
         c = v[j] * h * (np.sin(z) / z if z != 0 else 1.0)   # numpy's sinc: smooth through w = 0
@@ -130,7 +130,7 @@ def piece_start(robots, dt, i, contacts, solids, moved, work):
 
 @jit
 def move(robots, dt, contact, was, onset, kept, drive, contacts, solids, moved, work):
-    """One kinematic move of dt under the held commands: the speeds (``velocities``), then
+    """One kinematic move of dt (N,) under the held commands: the speeds (``velocities``), then
     piece by piece along the arc (``piece_start``) the contacts of the robots that may touch a
     solid (``push_free``); ``contact`` (N,) starts cleared; then the ``onsets`` since ``was``
     into ``onset``."""

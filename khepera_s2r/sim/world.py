@@ -161,22 +161,24 @@ class World:
         u = self.motor_noise.next() if self.noise else self.factor
         command(left, right, u, self.noise, self._drive, self.cmd, self.factor)
 
-    def advance(self, dt: float) -> Events:
-        """Let dt seconds pass with the held commands; returns this step's events."""
+    def advance(self, dt) -> Events:
+        """Let dt seconds pass with the held commands (one dt for all, or each robot's (N,));
+        returns this step's events."""
         _, moved, work = self._buffers_arg
+        dts = np.full(self.n, float(dt)) if np.ndim(dt) == 0 else np.asarray(dt, float)
         was, onset = self.contact, np.empty(self.n, bool)
         if self.mode == "kinematic":   # along the exact arc, the encoders counting wheel turns
             self.contact = np.zeros(self.n, bool)
-            move(self._robots, dt, self.contact, was, onset, self._kept_arg, self._drive,
+            move(self._robots, dts, self.contact, was, onset, self._kept_arg, self._drive,
                  self._contacts, self.geo.solids_arg, moved, work)
         else:
-            velocities(self.cmd, self.factor, self.wheel, self.wheel_travel_m, dt, False,
+            velocities(self.cmd, self.factor, self.wheel, self.wheel_travel_m, dts, False,
                        self._drive, moved)
-            touching = self.dyn.step(self._buffers.move.v, self._buffers.move.w, dt)
+            touching = self.dyn.step(self._buffers.move.v, self._buffers.move.w, dts)
             self._sync_dynamic()
             self.contact = touching | (self._clearance < 1e-4)
             onsets(self.contact, was, self.collisions, onset)
-        self.t_ns += int(round(dt * 1e9))
+        self.t_ns += int(round(float(dts.max()) * 1e9))   # a batch's clock: its longest dt
         self.events = Events(onset)
         return self.events
 

@@ -88,8 +88,10 @@ def test_without_a_tracker_the_log_has_odometry_only(tmp_path, detectors, arena,
     assert_one_record_per_step(log, res["steps"])
     assert log.metadata["truth"] == "none" and res["steps"] >= 9
     assert all(s["true_pose"] is None and s["distance_to_lamp_m"] is None for s in log.steps)
+    # the first step's encoders are read after its drive: on a busy host a tick or two of the
+    # fake's 20 ms passes between them, up to 1.6 mm each at the light seeker's 8 cm/s
     assert log.steps[0]["odometry"] == pytest.approx({"x_m": 0, "y_m": 0, "heading_deg": 0},
-                                                     abs=1e-3)
+                                                     abs=4e-3)
     s = summarize(log)
     assert not s["true_pose_known"] and s["hits"] is None and s["link"]["round_trips"] > 0
 

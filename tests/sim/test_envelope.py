@@ -14,24 +14,30 @@ from khepera_s2r.sim.world import World
 
 PR = profile()
 ARENA = load_arena("paper")
-WIDE = Envelope(speed=0.3, asymmetry=0.1, proximity_gain=0.5, light_gain=0.5, noise=1.0)
+WIDE = Envelope(speed=0.3, asymmetry=0.1, proximity_gain=0.5, light_gain=0.5, noise=1.0, period=0.5,
+                latency_s=0.02)
 SEEDS = [np.random.SeedSequence(k) for k in range(40)]
 
 
 def test_the_shipped_file_holds_what_its_comments_say():
     env = load_envelope()
-    assert env == Envelope(speed=0.08, asymmetry=0.03, proximity_gain=0.3, light_gain=0.3, noise=1.0)
+    assert env == Envelope(speed=0.08, asymmetry=0.03, proximity_gain=0.3, light_gain=0.3, noise=1.0,
+                           period=0.5, latency_s=0.03)
+
+
+GOOD = ("[wheels]\nspeed = 0.1\nasymmetry = 0.01\n[sensors]\nproximity_gain = 0.1\nlight_gain = 0\n"
+        "noise = 0\n[timing]\nperiod = 0.5\nlatency_s = 0.01\n")
 
 
 @pytest.mark.parametrize("text, words", [
-    ("[wheels]\nspeed = 0.1\nasymetry = 0.01\n[sensors]\nproximity_gain = 0.1\nlight_gain = 0\n"
-     "noise = 0\n", ("wheels.asymetry", "unknown field")),
-    ("[wheels]\nspeed = -0.1\nasymmetry = 0\n[sensors]\nproximity_gain = 0\nlight_gain = 0\n"
-     "noise = 0\n", ("wheels.speed", "outside")),
-    ("[wheels]\nspeed = 0.1\nasymmetry = 0\n[sensors]\nproximity_gain = 'a lot'\nlight_gain = 0\n"
-     "noise = 0\n", ("sensors.proximity_gain", "expected a number")),
-    ("[wheels]\nspeed = 0.1\nasymmetry = 0\n", ("sensors", "missing")),
-    ("wheels = 3\n[sensors]\n", ("wheels", "table")),
+    (GOOD.replace("asymmetry", "asymetry"), ("wheels.asymetry", "unknown field")),
+    (GOOD.replace("speed = 0.1", "speed = -0.1"), ("wheels.speed", "outside")),
+    (GOOD.replace("proximity_gain = 0.1", "proximity_gain = 'a lot'"),
+     ("sensors.proximity_gain", "expected a number")),
+    (GOOD.replace("latency_s = 0.01", "latency_s = 0.5"), ("timing.latency_s", "outside")),
+    (GOOD.split("[sensors]")[0], ("sensors", "missing")),
+    (GOOD + "[colour]\n", ("colour", "unknown field")),
+    ("wheels = 3\n[sensors]\n[timing]\n", ("wheels", "table")),
     ("[wheels\n", ("not valid TOML",)),
 ])
 def test_a_malformed_envelope_file_is_one_line(tmp_path, cli, text, words):
@@ -52,14 +58,15 @@ def test_each_life_draws_its_robot_from_its_own_seed():
         alone = draw(WIDE, [SEEDS[k]])
         for a, b in zip(together, alone):
             assert np.array_equal(a[k], b[0])
-    wheel, gain, noise = together
+    wheel, gain, noise, period, latency = together
+    assert np.all((1 <= period) & (period <= 1.5)) and np.all((0 <= latency) & (latency <= 0.02))
     speed, asym = wheel.mean(axis=1), (wheel[:, 1] - wheel[:, 0]) / wheel.sum(axis=1)
     assert np.all(np.abs(speed - 1) <= 0.3) and np.all(np.abs(asym) <= 0.1 + 1e-12)
     assert np.all(np.abs(gain - 1) <= 0.5) and np.all((1 <= noise) & (noise <= 2))
     assert np.all(gain[:, :8] == gain[:, :1]) and np.all(gain[:, 8:] == gain[:, 8:9])
     assert len(np.unique(gain[:, 0])) == len(SEEDS)   # every life a robot of its own
     off = draw(Envelope(), SEEDS)
-    assert all(np.all(a == 1) for a in off)
+    assert all(np.all(a == 1) for a in off[:-1]) and np.all(off.latency_s == 0)
 
 
 def test_a_drawn_robots_wheels_carry_it_their_own_way_and_the_encoders_count_the_command():

@@ -89,15 +89,17 @@ def test_arc_is_numpys_sinc_with_libms_sine_and_cosine():
     w[:20] = 0.0                                    # straight: sinc(0)
     pieces = np.ones(n, np.int64)
     pieces[::7] = 2                                 # these move half the period in a piece
-    h = 0.1 / pieces
+    dt = np.full(n, 0.1)
+    dt[::3] = 0.15                                  # each robot its own period
+    h = dt / pieces
     half = 0.5 * w * h
     z = np.pi * (half / np.pi)
     chord = v * h * np.array([math.sin(a) / a if a else 1.0 for a in z])
     want_x = x + chord * np.array([math.cos(a) for a in th + half])
     want_th = th + 2 * half
     rows, x0, y0, got_chord = np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n)
-    assert arc_piece(x, y, th, v, w, 0.1, pieces, 0, rows, x0, y0, got_chord) == n
+    assert arc_piece(x, y, th, v, w, dt, pieces, 0, rows, x0, y0, got_chord) == n
     assert np.array_equal(rows, np.arange(n)) and np.array_equal(got_chord, np.abs(chord))
     assert np.array_equal(x, want_x) and np.array_equal(th, want_th)
-    second = arc_piece(x, y, th, v, w, 0.1, pieces, 1, rows, x0, y0, got_chord)
+    second = arc_piece(x, y, th, v, w, dt, pieces, 1, rows, x0, y0, got_chord)
     assert np.array_equal(rows[:second], np.arange(n)[::7])   # only those have a second piece
