@@ -18,7 +18,8 @@ VARY = ("none", "lamps", "robot", "lamps,robot")
 def vary_option(text: str) -> str:
     """``--vary``: none, or lamps and robot in either order, comma-separated."""
     parts = {p.strip() for p in text.split(",")}
-    joined = ",".join(w for w in ("lamps", "robot") if w in parts) if parts <= {"lamps", "robot"} else text
+    known = parts <= {"lamps", "robot"}
+    joined = ",".join(w for w in ("lamps", "robot") if w in parts) if known else text
     if joined not in VARY:
         raise InputError("--vary", f"{text!r} is not none, lamps, robot or lamps,robot")
     return joined

@@ -66,13 +66,16 @@ def open_logged(port: str, baud: int | None, log_path, kind: str, meta: dict, pr
         raise
 
 
-def period_warning(plan: StepPlan, evolved_period_s: float | None, seconds: float) -> str | None:
-    """One line when ``plan`` runs at another period than the champion was evolved at (None for
-    a program with no recorded period), naming the fix."""
-    if evolved_period_s is None or math.isclose(plan.period_s, evolved_period_s, abs_tol=1e-9):
+def period_warning(plan: StepPlan, evolved: tuple[float, float] | None, seconds: float) -> str | None:
+    """One line when ``plan`` runs at a period outside those the champion was evolved at (its
+    period, or with --vary robot the range its envelope drew from; None for a program with no
+    recorded period), naming the fix."""
+    if evolved is None or evolved[0] - 1e-9 <= plan.period_s <= evolved[1] + 1e-9:
         return None
+    evolved_period_s = evolved[0]
+    at = f"{evolved[0]:.2f}" + (f"-{evolved[1]:.2f}" if evolved[1] > evolved[0] else "")
     head = (f"deploy: the link plan runs at {plan.period_s:.2f} s but the champion was evolved at "
-            f"{evolved_period_s:.2f} s: evolve it with --period {plan.period_s:g}")
+            f"{at} s: evolve it with --period {plan.period_s:g}")
     if plan.period_s != plan.asked_period_s:   # the line lengthened it: a faster one would not
         faster = [b for b in KHEPERA_BAUDS if b > plan.baud
                   and plan_step(evolved_period_s, b, seconds).period_s == evolved_period_s]
@@ -84,17 +87,19 @@ def period_warning(plan: StepPlan, evolved_period_s: float | None, seconds: floa
 def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, seconds: float,
            period_s: float, log_path: str | Path, metadata: dict, arena, seed: int = 0,
            link_timeout_s: float = 5.0, echo=print, keep_period: bool = False,
-           overwrite: bool = False, live=None, evolved_period_s: float | None = None) -> dict:
+           overwrite: bool = False, live=None,
+           evolved_periods: tuple[float, float] | None = None) -> dict:
     """Run ``program`` on the robot at ``port`` for ``seconds``; ``arena`` is the one the robot
     is in (for the log's scene and, with ground truth, lamp distances). ``seed`` is the life
     seed: given the fake robot's seed too, the controller's random moves are those ``simulate``
     draws with that seed. The period is planned for the line first (``linetime.plan_step``): it
     may be lengthened, or with ``keep_period`` refused. ``live``: a ``live.Live`` server that
-    gets every message of the log as it is written. ``evolved_period_s``: the period the
-    champion was evolved at; a plan that runs at another is warned of on stderr, with the fix."""
+    gets every message of the log as it is written. ``evolved_periods``: the periods the
+    champion was evolved at (lowest, highest); a plan that runs at another is warned of on
+    stderr, with the fix."""
     check_period(period_s, seconds)
     plan = plan_step(period_s, profile().baud if baud is None else baud, seconds, keep_period)
-    warning = period_warning(plan, evolved_period_s, seconds)
+    warning = period_warning(plan, evolved_periods, seconds)
     if warning:
         print(warning, file=sys.stderr)
     period_s = plan.period_s
@@ -128,14 +133,20 @@ def deploy(program: Program, detectors: Detectors, port: str, baud: int | None, 
             "log": str(log_path)}
 
 
-def evolved_period(program_file) -> float | None:
-    """The period a champion.json says its program was evolved at (a .sexp says none)."""
+def evolved_period(program_file) -> tuple[float, float] | None:
+    """The periods a champion.json says its program was evolved at, lowest and highest: its
+    period, up to x (1 + envelope_period) with --vary robot (a .sexp says none)."""
     if not str(program_file).lower().endswith(".json"):
         return None
     from ..files import load_json
     settings = load_json(program_file).get("settings")
-    period = settings.get("period_s") if isinstance(settings, dict) else None
-    return float(period) if isinstance(period, (int, float)) and period > 0 else None
+    settings = settings if isinstance(settings, dict) else {}
+    period, spread = settings.get("period_s"), settings.get("envelope_period", 0.0)
+    if not (isinstance(period, (int, float)) and period > 0):
+        return None
+    robot = "robot" in str(settings.get("vary", "")).split(",")
+    spread = spread if robot and isinstance(spread, (int, float)) and spread > 0 else 0.0
+    return float(period), float(period) * (1 + spread)
 
 
 def run(program_file, port: str, baud: int | None = None, seconds: float = 60.0,
@@ -155,7 +166,7 @@ def run(program_file, port: str, baud: int | None = None, seconds: float = 60.0,
     with serving(live_address) as live:
         return deploy(prog, det, port, baud, seconds, period_s, log, meta, load_arena(arena_name),
                       seed, keep_period=keep_period, overwrite=overwrite, live=live,
-                      evolved_period_s=evolved)
+                      evolved_periods=evolved)
 
 
 def text(res: dict) -> str:

@@ -67,9 +67,9 @@ def command(left, right, u, noisy, drive, cmd, factor):
 def velocities(cmd, factor, wheel, travel, dt, kinematic, drive, moved):
     """The robots' speeds v and turn rates w (N,) under the held commands, each wheel's ground
     speed its commanded speed times ``wheel`` (N, 2), and, for the kinematic mode, the wheels'
-    travel over each robot's dt (N,) (what the encoders count: the commanded turns) and the number of pieces no
-    longer than ``piece_m`` the move is cut into (all in place, v, w and pieces in ``moved``);
-    returns the most pieces."""
+    travel over each robot's dt (N,) (what the encoders count: the commanded turns) and the
+    number of pieces no longer than ``piece_m`` the move is cut into (all in place, v, w and
+    pieces in ``moved``); returns the most pieces."""
     drive, moved = Drive(*drive), MoveWork(*moved)
     unit, v, w, pieces = drive.unit, moved.v, moved.w, moved.pieces
     most = 1

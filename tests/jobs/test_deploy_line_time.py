@@ -96,6 +96,24 @@ def test_deploy_warns_in_one_line_when_its_period_is_not_the_champions(tmp_path,
     assert r.stdout.splitlines()[-1].startswith("deploy finished: ")
 
 
+def test_a_champion_evolved_across_periods_is_warned_only_outside_them(tmp_path):
+    """``evolve --vary robot`` draws each life's period from the envelope (x 1 to 1.5 by
+    default): a plan within that range needs no warning."""
+    from khepera_s2r.hardware.linetime import plan_step
+    from khepera_s2r.jobs.deploy import evolved_period, period_warning
+    path = tmp_path / "champion.json"
+    settings = {"period_s": 0.1, "vary": "lamps,robot", "envelope_period": 0.5}
+    path.write_text(json.dumps({"program": "MF", "settings": settings}))
+    assert evolved_period(path) == (0.1, pytest.approx(0.15))
+    assert period_warning(plan_step(0.1, 9600, 60), evolved_period(path), 60) is None
+    assert period_warning(plan_step(0.2, FAST, 60), evolved_period(path), 60) == (
+        "deploy: the link plan runs at 0.20 s but the champion was evolved at 0.10-0.15 s: "
+        "evolve it with --period 0.2, or deploy with --period 0.1")
+    path.write_text(json.dumps({"program": "MF", "settings": settings | {"vary": "lamps"}}))
+    assert evolved_period(path) == (0.1, 0.1)   # an envelope counts only with --vary robot
+    assert "evolved at 0.10 s" in period_warning(plan_step(0.1, 9600, 60), evolved_period(path), 60)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("baud,period,line_use", [(9600, 0.15, 0.65), (38400, 0.1, 0.28)])
 def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, wall_follower, baud, period, line_use):
