@@ -98,7 +98,7 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
             speeds[t >= clock.ends] = 0
         world.drive(speeds[:, 0], speeds[:, 1])
         late = world.advance(clock.rest(t)).collision
-        task.step(world.x, world.y, early | late)
+        task.step(world.x, world.y, early | late if clock.timed else late)
         if rec:
             paths[:, t + 1] = world.poses()[rec]
         if track:

@@ -118,7 +118,6 @@ class Sensors:
         self._occlusion_arg = plain(self.occlusion)
         self._no_rays, self._no_noise = np.ones(0), np.zeros((0, 16))
         self._noise_band = np.repeat([pr.prox_noise, pr.light_noise], 8)
-        self._plain = None   # the profile's own noise bands and unit gains, (N, 16) each
         self._frame_max = np.repeat([pr.prox_max, pr.light_max], 8).astype(float)
         self.ray_hits = {"IR": [0, 0], "occlusion": [0, 0]}   # running [cast, hit], for the benchmark
         self.cull = True     # cast only rays that can hit; off casts every ray (tests compare)
@@ -138,7 +137,14 @@ class Sensors:
         self.shadow_clients = []
 
     # -- one frame -----------------------------------------------------------------------------
-    def update(self, clean, k, rows, spose, centre, near, solid_dist, u, cost, drawn=None):
+    def robots(self, n: int, drawn=None) -> tuple[np.ndarray, np.ndarray]:
+        """The noise bands and gains (N, 16) of n robots: the profile's, or each drawn robot's
+        (``envelope.Drawn``: its gains, its noise factor on the profile's bands)."""
+        if drawn is None:
+            return np.tile(self._noise_band, (n, 1)), np.ones((n, 16))
+        return self._noise_band * drawn.noise[:, None], drawn.gain
+
+    def update(self, clean, k, rows, spose, centre, near, solid_dist, u, cost, robots):
         """Model the sensors of the first k robots ``rows`` of a batch of N: sensors at spose
         (3, ., 8) (x, y, heading), centres at ``centre`` (2, .); only those flagged ``near`` can
         be within range of a solid. ``solid_dist`` (3, N, M): the centres' signed distances and
@@ -147,7 +153,7 @@ class Sensors:
         proximity (N, 8) in 0..1023 and light (N, 8) in 0..525, with multiplicative noise from
         uniform [0, 1) draws ``u`` (N, 16) (first proximity, then light) unless ``u`` is None.
         What the rays cast cost PyBullet is added to ``cost`` (N,), per robot, in IR rays.
-        ``drawn`` (``envelope.Drawn``): each robot's gains and noise factor, else the profile's.
+        ``robots``: the N robots' noise bands and gains (``robots``).
 
         The stages: the IR rays to cast (``ir_rays``), their casts, their values
         (``proximity_into``); each light source's irradiance and the occlusion rays to cast
@@ -163,14 +169,8 @@ class Sensors:
                                                  self._light_arg, self._occlusion_arg, work)
         self._count("IR", m, hits)
         noisy = self.noise and u is not None
-        n = clean.shape[1]
-        out = np.empty((2, n, 8), np.int64)
-        if drawn is None:
-            if self._plain is None or len(self._plain[0]) != n:
-                self._plain = (np.tile(self._noise_band, (n, 1)), np.ones((n, 16)))
-            band, gain = self._plain
-        else:
-            band, gain = self._noise_band * drawn.noise[:, None], drawn.gain
+        out = np.empty((2, clean.shape[1], 8), np.int64)
+        band, gain = robots
         light_frames(k, work, self._hidden(cast) if cast else self._no_rays, rows, clean,
                      u if noisy else self._no_noise, noisy, self._light_arg, band, gain,
                      self._frame_max, out)
@@ -183,7 +183,7 @@ class Sensors:
         n = len(sx)
         return self.update(np.empty((2, n, 8)), n, np.arange(n), np.stack([sx, sy, sth]),
                            np.stack([cx, cy]), near, np.stack(self.geo.signed_distance(cx, cy)), u,
-                           np.zeros(n, np.int64))
+                           np.zeros(n, np.int64), self.robots(n))
 
     @property
     def rays_cast(self) -> int:

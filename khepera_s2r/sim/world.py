@@ -109,6 +109,7 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.drawn = draw(self.envelope, seeds) if self.envelope else None
         self.wheel = self.drawn.wheel if self.drawn else np.ones((self.n, 2))
+        self._senses = self.sensors.robots(self.n, self.drawn)
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
         self.ray_cost = np.zeros(self.n, np.int64)   # per robot, in IR rays (``Sensors.update``)
@@ -154,7 +155,7 @@ class World:
             kept.dist[0, g], kept.dist[1, g], kept.dist[2, g] = self.geo.signed_distance(cx, cy)
             kept.at[g, 0], kept.at[g, 1] = cx, cy
         return self.sensors.update(self._clean, k, r.rows, r.spose, r.centre, r.near, kept.dist, u,
-                                   self.ray_cost, self.drawn)
+                                   self.ray_cost, self._senses)
 
     def drive(self, left: np.ndarray, right: np.ndarray) -> None:
         """Hold wheel speeds (robot units) until the next drive; each command is distorted."""
