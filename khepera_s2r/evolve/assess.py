@@ -17,6 +17,7 @@ from ..seeding import rng
 from ..tasks import TASKS
 from .executors import local_pool
 from .lives import OPEN_START_M, assess
+from .settings import varies
 
 RANDOM_STREAM = 1_000_002
 FAR_START_M = OPEN_START_M
@@ -77,7 +78,7 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
             pool.shutdown()
     far_starts = int((r["start_distance"] >= FAR_START_M).sum())
     return {"arena": arena.name, "task": task, "score": score,
-            "layouts": "random lamps in the open" if "lamps" in vary.split(",") else "fixed",
+            "layouts": "random lamps in the open" if varies(vary, "lamps") else "fixed",
             "robots": _robots(envelope),
             "steps": steps, "trials": trials, "seed": seed, "far_starts": far_starts, "rows": rows,
             "distance_curves": {k: v.round(4).tolist() for k, v in curves.items()}, "period_s": period_s,

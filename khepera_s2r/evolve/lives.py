@@ -20,7 +20,7 @@ from ..sim.arena import Arena
 from ..tasks import REARM_RADIUS_M
 from .executors import evaluate_population
 from .fitness import Life
-from .settings import VALIDATION_TRIALS, Settings  # noqa: F401  (where the loop takes it)
+from .settings import VALIDATION_TRIALS, Settings, varies  # noqa: F401  (VALIDATION_TRIALS: the loop's)
 
 # purposes of random streams below a generation
 POSE, LIFE, OPS, LAYOUT = 0, 1, 2, 3
@@ -105,7 +105,7 @@ def validation_lives(seed: int, arena: Arena, trials: int = VALIDATION_TRIALS, l
 def held_out_lives(seed: int, arena: Arena, trials: int, vary: str = "none"):
     """(arena, start pose, life seed) per held-out trial: ``held_out_trials`` in the fixed arena,
     or with --vary lamps a layout in the open and a start OPEN_START_M from every lamp."""
-    if "lamps" not in vary.split(","):
+    if not varies(vary, "lamps"):
         return [(arena, pose, ss) for pose, ss in held_out_trials(seed, arena, trials)]
     root = np.random.SeedSequence(seed)
     out = []

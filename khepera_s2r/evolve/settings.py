@@ -25,6 +25,11 @@ def vary_option(text: str) -> str:
     return joined
 
 
+def varies(vary: str, what: str) -> bool:
+    """Whether a ``--vary`` value (``vary_option``'s) varies ``what``: lamps or robot."""
+    return what in vary.split(",")
+
+
 @dataclass(frozen=True)
 class Settings:
     population: int = 100
@@ -83,7 +88,7 @@ class Settings:
                              "an envelope is used only with --vary robot")
 
     def varies(self, what: str) -> bool:
-        return what in self.vary.split(",")
+        return varies(self.vary, what)
 
     @property
     def envelope_widths(self) -> tuple[float, ...]:

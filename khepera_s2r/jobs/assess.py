@@ -11,7 +11,7 @@ from ..control.perceptron import load_detectors
 from ..control.program import Program
 from ..errors import InputError
 from ..evolve.assess import assessment, assessment_text, distance_plot, transfer, transfer_text
-from ..evolve.settings import vary_option
+from ..evolve.settings import varies, vary_option
 from ..files import claim
 from ..sim.arena import load_arena
 from ..sim.envelope import load_envelope
@@ -26,11 +26,11 @@ def run(program_files: list[str], arena_name: str = "paper", steps: int = 2000,
     """The assessment (or the transfer comparison) as plain data; ``envelope``: the file of
     --vary robot's half-widths (default hardware/envelope.toml)."""
     vary = vary_option(vary)
-    if "lamps" in vary.split(",") and task != "lamps":
+    if varies(vary, "lamps") and task != "lamps":
         raise InputError("--vary", f"lamps varies the lamp task's arena, not {task}'s")
-    if envelope is not None and "robot" not in vary.split(","):
+    if envelope is not None and not varies(vary, "robot"):
         raise InputError("--envelope", "is the envelope of --vary robot; give that too")
-    robots = load_envelope(envelope) if "robot" in vary.split(",") else None
+    robots = load_envelope(envelope) if varies(vary, "robot") else None
     if as_transfer:   # it lives each program in its own three worlds, and only the programs
         for flag, given in (("--mode", mode is not None), ("--random", random is not None),
                             ("--silence", silence), ("--plots", plots)):

@@ -11,7 +11,7 @@ from pathlib import Path
 from ..control.perceptron import Detectors, load_detectors
 from ..errors import InputError
 from ..evolve.checkpoint import resume_settings
-from ..evolve.settings import Settings, vary_option
+from ..evolve.settings import Settings, varies, vary_option
 from ..files import claim_folder
 from ..live import serving
 from ..sim.arena import Arena, load_arena
@@ -47,7 +47,7 @@ def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
     given = dict(given)
     if "vary" in given:
         given["vary"] = vary_option(given["vary"])
-    robot = "robot" in given.get("vary", "").split(",")
+    robot = varies(given.get("vary", ""), "robot")
     if envelope is not None and not resume and not robot:
         raise InputError("--envelope", "is the envelope of --vary robot; give that too")
     if envelope is not None or (robot and not resume):
