@@ -58,6 +58,8 @@ class Settings:
     envelope_noise: float = 0.0
     envelope_period: float = 0.0
     envelope_latency_s: float = 0.0
+    envelope_slide: float = 0.0
+    envelope_friction: float = 0.0
 
     def __post_init__(self):
         for name, lo in (("population", 2), ("generations", 1), ("steps", 1), ("seed", 0),

@@ -4,6 +4,10 @@ may reach another solid, so it is repeated a few times, and a robot still stuck 
 it was before the move piece. Contact within ``eps_m`` of a solid is a touch; a touch that was not
 one at the step before is a collision.
 
+How far a robot that strikes a solid slides along it is what a simulator cannot know (it is the
+tyres' sideways grip against the shell's friction): the push-out leaves the whole slide, and a
+robot's ``slide`` below 1 keeps only that fraction of it (``evolve --vary robot`` draws it).
+
 The push-outs are values: numpy's formulas, in numpy's order (its pairwise sums included), so the
 bits are those of the numpy version they replaced.
 """
@@ -36,6 +40,7 @@ class Robots(NamedTuple):
     factor: np.ndarray       # (N, 2) their distortion
     travel: np.ndarray       # (N, 2) each wheel's travel
     wheel: np.ndarray        # (N, 2) ground speed per commanded speed (``envelope``; else 1)
+    slide: np.ndarray        # (N,) the fraction kept of the slide along a solid struck (else 1)
     clearance: np.ndarray    # a lower bound of the distance to the nearest solid
     collisions: np.ndarray
 
@@ -49,18 +54,23 @@ class KeptDistances(NamedTuple):
 
 class ContactWork(NamedTuple):
     """A move piece's contact buffers: the robots checked against the solids (their rows, where
-    they stand, the legs and distances to the solids) and those pushed (places in ``check``)."""
+    they stand and stood before the piece, the legs and distances to the solids, whether they
+    struck one) and those pushed (places in ``check``)."""
     check: np.ndarray   # (N,) int
     px: np.ndarray      # (N,)
     py: np.ndarray
+    fx: np.ndarray      # (N,)
+    fy: np.ndarray
     legs: np.ndarray    # (2, N, M)
     dist: np.ndarray    # (3, N, M)
     rows: np.ndarray    # (N,) int
+    struck: np.ndarray  # (N,) bool
 
 
 def contact_buffers(n: int, m: int) -> ContactWork:
-    return ContactWork(np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros((2, n, m)),
-                       np.zeros((3, n, m)), np.zeros(n, np.int64))
+    return ContactWork(np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                       np.zeros((2, n, m)), np.zeros((3, n, m)), np.zeros(n, np.int64),
+                       np.zeros(n, np.bool_))
 
 
 @jit
@@ -69,7 +79,9 @@ def push_free(m, nk, robots, contact, kept, contacts, solids, moved, work):
     distances): flags in ``contact`` (OR) those within ``eps_m`` of a solid, pushes those that
     penetrate one out along the normals (``push_out``), up to ``pushes`` times with their
     distances anew (a push may reach another solid), then settles them (``settle``: those still
-    stuck go back to where they were before the piece, for the nk ``moved``)."""
+    stuck go back to where they were before the piece, for the nk ``moved``). A moved robot
+    whose ``slide`` is below 1 keeps that fraction of its slide from where it struck
+    (``strike_points``, ``cut_slide``)."""
     check, px, py, legs, dist, rows = work.check, work.px, work.py, work.legs, work.dist, work.rows
     radius_m, iterations = contacts.radius_m, contacts.pushes
     distances_from_legs(px, py, m, np.hypot(legs[0, :m], legs[1, :m]), solids, dist[0], dist[1],
@@ -78,23 +90,78 @@ def push_free(m, nk, robots, contact, kept, contacts, solids, moved, work):
     for a in range(m):
         if dist[0, a, :].min() - radius_m < contacts.eps_m:
             contact[check[a]] = True
-        if (dist[0, a, :] < radius_m).any():
+        work.struck[a] = (dist[0, a, :] < radius_m).any()
+        if work.struck[a]:
             rows[nr] = a
             nr += 1
+    if nk:
+        strike_points(m, robots.slide, radius_m, work)
     nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m)
     for i in range(iterations):
         if nr == 0:
             break
-        qx, qy = px[rows[:nr]], py[rows[:nr]]
-        distance_legs_into(qx, qy, nr, solids, legs[0], legs[1])
-        new = np.empty((3, nr, dist.shape[2]))
-        distances_from_legs(qx, qy, nr, np.hypot(legs[0, :nr], legs[1, :nr]), solids, new[0],
-                            new[1], new[2])
-        for a in range(nr):
-            dist[:, rows[a]] = new[:, a]
+        distances_anew(rows, nr, px, py, solids, legs, dist)
         nr = still_inside(rows, nr, dist[0], radius_m)
         nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m) if i < iterations - 1 else 0
+    if nk:
+        cut_slide(m, robots.slide, radius_m, solids, work)
     settle(m, nk, robots, kept, contacts, moved, work)
+
+
+@jit
+def distances_anew(rows, nr, px, py, solids, legs, dist):
+    """The distances and normals (into ``dist``) of the checked robots rows[:nr] where they
+    stand now."""
+    qx, qy = px[rows[:nr]], py[rows[:nr]]
+    distance_legs_into(qx, qy, nr, solids, legs[0], legs[1])
+    new = np.empty((3, nr, dist.shape[2]))
+    distances_from_legs(qx, qy, nr, np.hypot(legs[0, :nr], legs[1, :nr]), solids, new[0],
+                        new[1], new[2])
+    for a in range(nr):
+        dist[:, rows[a]] = new[:, a]
+
+
+@jit
+def strike_points(m, slide, radius_m, work):
+    """Where on its piece each checked robot that struck a solid and keeps less than all of
+    its slide first touched the nearest one, into ``fx, fy`` (where it stood before the piece):
+    the chord's fraction at which the distance, linear along it, reaches the radius (exact on a
+    wall; on a post's curve a hair inside, which ``cut_slide`` pushes out)."""
+    check, px, py, fx, fy, dist = work.check, work.px, work.py, work.fx, work.fy, work.dist
+    for a in range(m):
+        if not work.struck[a] or slide[check[a]] == 1.0:
+            continue
+        q = np.argmin(dist[0, a, :])
+        dx, dy = px[a] - fx[a], py[a] - fy[a]
+        into = -(dx * dist[1, a, q] + dy * dist[2, a, q])   # the chord's depth into the solid
+        pen = radius_m - dist[0, a, q]
+        t = 1.0 - pen / into if into > pen else 0.0         # 0: it touched before the piece
+        fx[a], fy[a] = fx[a] + t * dx, fy[a] + t * dy
+
+
+@jit
+def cut_slide(m, slide, radius_m, solids, work):
+    """The checked robots that struck a solid in this piece keep the fraction ``slide`` (N,) of
+    their slide along it from where they struck (``strike_points``): 0 stops a robot there, as
+    tyres that grip sideways do, 1 is the push-out's whole slide. A cut that leaves one a hair
+    inside a post is pushed out once more; their distances anew."""
+    check, px, py, fx, fy, dist, rows = (work.check, work.px, work.py, work.fx, work.fy,
+                                         work.dist, work.rows)
+    nr = 0
+    for a in range(m):
+        s = slide[check[a]]
+        if not work.struck[a] or s == 1.0:
+            continue
+        px[a] = fx[a] + s * (px[a] - fx[a])
+        py[a] = fy[a] + s * (py[a] - fy[a])
+        rows[nr] = a
+        nr += 1
+    if nr:
+        distances_anew(rows, nr, px, py, solids, work.legs, dist)
+        nr = still_inside(rows, nr, dist[0], radius_m)
+        nr = push_out(rows, nr, dist[0], dist[1], dist[2], px, py, radius_m)
+        if nr:
+            distances_anew(rows, nr, px, py, solids, work.legs, dist)
 
 
 @jit

@@ -100,6 +100,11 @@ class Bodies:
             for j in self.wheels:
                 pb.resetJointState(b, j, 0.0, 0.0, physicsClientId=c)
 
+    def shell(self, factor: np.ndarray) -> None:
+        """Each robot's shell friction against the solids: SHELL_FRICTION times its factor (N,)."""
+        for c, k, b in self.worlds:
+            pb.changeDynamics(b, -1, lateralFriction=SHELL_FRICTION * factor[k], physicsClientId=c)
+
     def step(self, v, w, dt: np.ndarray) -> np.ndarray:
         """Drive the wheels at the speeds that give (v, w) and let each robot's dt (N,) pass in
         physics steps (at least one, unless dt is 0); which robots touched a solid within TOUCH_M

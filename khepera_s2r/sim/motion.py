@@ -123,6 +123,7 @@ def piece_start(robots, dt, i, contacts, solids, moved, work):
         clearance[j] = clearance[j] - chord[a]
         if clearance[j] < contacts.sense_m:
             check[m], px[m], py[m] = j, x[j], y[j]
+            work.fx[m], work.fy[m] = moved.x0[a], moved.y0[a]
             m += 1
     distance_legs_into(px, py, m, solids, work.legs[0], work.legs[1])
     return nk, m

@@ -109,6 +109,7 @@ class World:
         self.wheel_travel_m = np.zeros((self.n, 2))
         self.drawn = draw(self.envelope, seeds) if self.envelope else None
         self.wheel = self.drawn.wheel if self.drawn else np.ones((self.n, 2))
+        self.slide = self.drawn.slide if self.drawn else np.ones(self.n)
         self._senses = self.sensors.robots(self.n, self.drawn)
         self.t_ns = 0
         self.collisions = np.zeros(self.n, int)
@@ -119,11 +120,13 @@ class World:
         self._clearance = np.zeros(self.n)
         # the arrays a kinematic life moves in place (the dynamic mode's sync replaces them)
         self._robots = plain(Robots(self.x, self.y, self.th, self.cmd, self.factor,
-                                    self.wheel_travel_m, self.wheel, self._clearance,
+                                    self.wheel_travel_m, self.wheel, self.slide, self._clearance,
                                     self.collisions))
         if self.mode == "dynamic":
             self._resolve()
             self.dyn.place(self.x, self.y, self.th)
+            if self.drawn:
+                self.dyn.shell(self.drawn.friction)
             self._sync_dynamic()
             self.contact = self._clearance < CONTACT_EPS_M
         else:
