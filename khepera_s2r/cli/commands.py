@@ -30,8 +30,10 @@ def cmd_arena(args) -> None:
 def cmd_bench(args) -> None:
     from ..jobs import bench
     # a run takes minutes: each part is printed as it is measured, which is ``bench.text``
+    beside = {k: v for k, v in (("vary", args.vary), ("validate_dynamic", args.validate_dynamic))
+              if v is not None}
     bench.run(args.steps, args.robots, args.programs, args.workers, args.profile, args.evolve,
-              args.tracking, args.log_reading, echo=print)
+              args.tracking, args.log_reading, echo=print, beside=beside)
 
 
 def cmd_train(args) -> None:

@@ -155,8 +155,9 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--envelope", metavar="FILE", help="what --vary robot varies, and how far "
                     "(default hardware/envelope.toml)")
     sp.add_argument("--validate-dynamic", type=int, metavar="N",
-                    help="choose the champion with N of its 20 validation lives also lived in the "
-                    "dynamic mode (the URDF in Bullet), their fitness in the mean (default 0)")
+                    help="choose the champion among the 3 best on the 20 validation lives, N of "
+                    "those lives lived again in the dynamic mode (the URDF in Bullet), their "
+                    "fitness in the mean (default 0)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",
@@ -319,6 +320,11 @@ def _bench_commands(add) -> None:
                     help="time these programs (checkpoint.json, champion.json, or S-expressions one per line)")
     sp.add_argument("--profile", action="store_true", help="where a batched step's time goes")
     sp.add_argument("--evolve", action="store_true", help="also time a paper-scale evolution (minutes)")
+    sp.add_argument("--vary", metavar="none|lamps|robot|lamps,robot",
+                    help="with --evolve, also time the evolution with this --vary beside the "
+                    "default one, and their ratio")
+    sp.add_argument("--validate-dynamic", type=int, metavar="N",
+                    help="with --evolve, the same for this --validate-dynamic (with --vary or alone)")
     sp.add_argument("--workers", type=int, default=2, help="workers for the pool row and --evolve")
     sp.add_argument("--tracking", action="store_true",
                     help="also time the overhead-camera tracker on a 640x480 video (frames/s)")

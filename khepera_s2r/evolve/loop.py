@@ -27,8 +27,11 @@ from .lives import INIT, OPS, VALIDATION_TRIALS, assess, generation_lives, valid
 from .settings import Settings
 
 # Champion selection: the distinct best programs of the last SELECT_FROM generations and the top of
-# the final ranking, at most CANDIDATES, scored on VALIDATION_TRIALS validation lives.
-SELECT_FROM, CANDIDATES = 10, 10
+# the final ranking, at most CANDIDATES, scored on VALIDATION_TRIALS validation lives; with
+# --validate-dynamic the best SHORTLIST of them are lived again in the dynamic mode, where a life
+# costs over a hundred kinematic ones (all ten on four lives added two thirds of the default
+# run's time, measured once; the best three, a quarter).
+SELECT_FROM, CANDIDATES, SHORTLIST = 10, 10, 3
 
 
 def next_generation(ranked: list[Program], settings: Settings, g: int,
@@ -153,30 +156,34 @@ class Evolution:
 
     def select(self) -> tuple[Program, dict]:
         """The candidate with the best mean fitness on the validation lives (new lamp layouts with
-        --vary lamps, each life's own robot with --vary robot; the first ``validate_dynamic`` of
-        them lived again in the dynamic mode), and its scores."""
+        --vary lamps, each life's own robot with --vary robot), and its scores. With
+        ``validate_dynamic`` the best SHORTLIST are lived again in the dynamic mode on the first
+        of those lives, and the champion is the one of them with the best mean over all."""
         s = self.settings
         cands = self.candidates()
         lives = validation_lives(s.seed, self.arena, layouts=s.varies("lamps"))
         val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
                      s.period_s, self.executor, self.workers, task=s.task, lives=lives,
                      envelope=s.envelope)
-        f = val["fitness"]   # the task's own, life by life
+        f = val["fitness"].mean(axis=1)   # each candidate's mean of the task's own fitness
         score = TASKS[s.task].score_name
         dyn = {}
-        if s.validate_dynamic:   # the first lives again in the other physics, in the same mean
-            d = assess(cands, self.detectors, self.arena, s.steps, s.seed, s.validate_dynamic,
-                       s.period_s, self.executor, self.workers, task=s.task,
+        if s.validate_dynamic:   # the short list again in the other physics, in the same mean
+            short = np.argsort(f, kind="stable")[:SHORTLIST]
+            d = assess([cands[k] for k in short], self.detectors, self.arena, s.steps, s.seed,
+                       s.validate_dynamic, s.period_s, self.executor, self.workers, task=s.task,
                        lives=lives[:s.validate_dynamic], mode="dynamic", envelope=s.envelope)
-            f = np.concatenate([f, d["fitness"]], axis=1)
-        f = f.mean(axis=1)
-        b = int(np.argsort(f, kind="stable")[0])
-        if s.validate_dynamic:
-            dyn = {"dynamic_trials": s.validate_dynamic,
-                   f"dynamic_mean_{score}": float(d["score"][b].mean()),
-                   "dynamic_mean_collisions": float(d["collisions"][b].mean()),
-                   f"candidate_dynamic_mean_{score}": d["score"].mean(axis=1).round(3).tolist()}
-        return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": float(f[b]),
+            both = np.concatenate([val["fitness"][short], d["fitness"]], axis=1).mean(axis=1)
+            i = int(np.argsort(both, kind="stable")[0])
+            b, fit = int(short[i]), float(both[i])
+            dyn = {"dynamic_trials": s.validate_dynamic, "shortlist": short.tolist(),
+                   f"dynamic_mean_{score}": float(d["score"][i].mean()),
+                   "dynamic_mean_collisions": float(d["collisions"][i].mean()),
+                   f"shortlist_dynamic_mean_{score}": d["score"].mean(axis=1).round(3).tolist()}
+        else:
+            b = int(np.argsort(f, kind="stable")[0])
+            fit = float(f[b])
+        return cands[b], {"trials": VALIDATION_TRIALS, "candidates": len(cands), "fitness": fit,
                           f"mean_{score}": float(val["score"][b].mean()),
                           "mean_collisions": float(val["collisions"][b].mean()),
                           f"candidate_mean_{score}": val["score"].mean(axis=1).round(3).tolist(),

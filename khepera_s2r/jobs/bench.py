@@ -19,6 +19,7 @@ import numpy as np
 
 from ..control.perceptron import load_detectors
 from ..control.variation import ramped_half_and_half
+from ..errors import InputError
 from ..evolve.executors import evaluate_population, expected_costs, local_pool, parts
 from ..evolve.fitness import Life, evaluate
 from ..evolve.lives import start_pose
@@ -29,6 +30,7 @@ from ..sim.world import warm_up
 from .bench_lives import (DYNAMIC_BATCH, DYNAMIC_STEPS, N_SINGLE, RAYS_A_CALL, batch_of,
                           batched_loop, dynamic_batch_loop, load_programs, plain_loop, profile_batch,
                           ray_cast_costs, ray_counts, simulator_loop)
+from .evolve import with_envelope
 
 
 def _timed(fn, *args) -> tuple[float, float]:
@@ -90,9 +92,15 @@ def _pool(programs, det, arena, pose, steps, n, workers) -> dict:
 
 def run(steps: int, robots: list[int], programs_file: str | None = None, workers: int = 2,
         profile: bool = False, evolve: bool = False, tracking: bool = False,
-        log_reading: bool = False, echo=lambda text: None) -> dict:
+        log_reading: bool = False, echo=lambda text: None, beside: dict | None = None) -> dict:
     """Measure every part asked for; returns the figures, which ``text`` reads. A run takes
-    minutes, so each part's text is also handed to ``echo`` as soon as it is measured."""
+    minutes, so each part's text is also handed to ``echo`` as soon as it is measured.
+    ``beside``: ``Settings`` fields (``vary``, ``validate_dynamic``) of a second evolution,
+    timed after the default one in the same run, so that their ratio is one machine's."""
+    if beside and not evolve:
+        raise InputError(f"--{next(iter(beside)).replace('_', '-')}",
+                         "times an evolution beside the default one: give --evolve too")
+    variant = Settings(**with_envelope(beside)) if beside else None
     arena = load_arena("paper")
     det = load_detectors()
     root = np.random.SeedSequence(0)
@@ -143,6 +151,11 @@ def run(steps: int, robots: list[int], programs_file: str | None = None, workers
         out["evolve"] = _evolve(arena, det, workers, walls["plain"], rates["plain"],
                                 (single, det, arena, pose, steps))
         echo(_evolve_text(out["evolve"]))
+        if variant:
+            out["beside"] = _evolve(arena, det, workers, walls["plain"], rates["plain"],
+                                    (single, det, arena, pose, steps), variant)
+            out["beside"]["options"] = _options(beside)
+            echo(_beside_text(out["evolve"], out["beside"]))
     if tracking:
         from ..camera.bench import tracking_benchmark
         out["tracking"] = tracking_benchmark()
@@ -160,6 +173,7 @@ def text(out: dict) -> str:
     parts += [_scaling(out)] if len(out["sizes"]) > 1 else []
     parts += [_profile_text(out)] if "profile" in out else []
     parts += [_evolve_text(out["evolve"])] if "evolve" in out else []
+    parts += [_beside_text(out["evolve"], out["beside"])] if "beside" in out else []
     parts += [_tracking_text(out["tracking"])] if "tracking" in out else []
     parts += [_log_text(out["log_reading"])] if "log_reading" in out else []
     return "\n".join(parts)
@@ -282,6 +296,16 @@ def _evolve(arena, det, workers: int, plain_wall: float, plain_cpu: float, ancho
             "evolve_champion_hits": champ["hits"], "evolve_steps": steps, "evolve_workers": workers,
             "evolve_plain_before_s": steps / plain_wall, "evolve_plain_cpu_s": steps / plain_cpu,
             "evolve_shape": (s.population, s.generations, s.steps)}
+
+
+def _options(beside: dict) -> str:
+    return " ".join(f"--{k.replace('_', '-')} {v}" for k, v in beside.items())
+
+
+def _beside_text(base: dict, e: dict) -> str:
+    return (f"beside it, the same with {e['options']}: {e['evolve_s']:.0f} s wall, "
+            f"{e['evolve_s'] / base['evolve_s']:.2f}x the default's, {e['evolve_cpu_s']:.0f} s CPU, "
+            f"champion {e['evolve_champion_hits']} hits")
 
 
 def _evolve_text(e: dict) -> str:

@@ -38,12 +38,9 @@ class Evolved:
     out: Path
 
 
-def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
-         resume=None, envelope: str | None = None) -> Plan:
-    """``given``: the ``Settings`` fields the user set (a resumed run takes the rest from its
-    checkpoint in ``resume``, a fresh one the defaults). ``envelope``: the file of a fresh
-    ``--vary robot`` run's half-widths (default hardware/envelope.toml); a resumed run keeps its
-    checkpoint's unless one is given."""
+def with_envelope(given: dict, envelope: str | None = None, resume: bool = False) -> dict:
+    """The ``Settings`` fields given, ``--vary`` checked, and with --vary robot (or an
+    ``envelope`` file given to a resume) the envelope's half-widths."""
     given = dict(given)
     if "vary" in given:
         given["vary"] = vary_option(given["vary"])
@@ -52,6 +49,16 @@ def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
         raise InputError("--envelope", "is the envelope of --vary robot; give that too")
     if envelope is not None or (robot and not resume):
         given.update(zip((f"envelope_{k}" for k in Envelope._fields), load_envelope(envelope)))
+    return given
+
+
+def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
+         resume=None, envelope: str | None = None) -> Plan:
+    """``given``: the ``Settings`` fields the user set (a resumed run takes the rest from its
+    checkpoint in ``resume``, a fresh one the defaults). ``envelope``: the file of a fresh
+    ``--vary robot`` run's half-widths (default hardware/envelope.toml); a resumed run keeps its
+    checkpoint's unless one is given."""
+    given = with_envelope(given, envelope, resume=bool(resume))
     if resume:
         if out:
             raise InputError("--out", "give --resume DIR or --out DIR, not both")

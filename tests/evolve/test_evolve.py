@@ -24,7 +24,7 @@ from khepera_s2r.errors import InputError
 from khepera_s2r.evolve.executors import evaluate_population, expected_costs, local_pool, parts
 from khepera_s2r.evolve.fitness import Life, evaluate, fitness, kept_world
 from khepera_s2r.evolve.lives import assess, start_pose, validation_lives
-from khepera_s2r.evolve.loop import Evolution, next_generation
+from khepera_s2r.evolve.loop import SHORTLIST, Evolution, next_generation
 from khepera_s2r.evolve.settings import Settings, vary_option
 from khepera_s2r.jobs.evolution import run
 from khepera_s2r.paths import HARDWARE, ROOT
@@ -472,13 +472,17 @@ def test_dynamic_validation_lives_join_the_champions_choice(tmp_path):
     cands = evo.candidates()
     lives = validation_lives(s.seed, ARENA, layouts=False)
     kin = assess(cands, DET, ARENA, s.steps, s.seed, lives=lives)
-    dyn = assess(cands, DET, ARENA, s.steps, s.seed, lives=lives[:2], mode="dynamic")
-    f = np.concatenate([fitness(kin["collisions"], kin["score"], s.steps),
-                        fitness(dyn["collisions"], dyn["score"], s.steps)], axis=1).mean(axis=1)
-    assert champ["program"] == str(cands[int(np.argmin(f))])
+    f_kin = fitness(kin["collisions"], kin["score"], s.steps)
+    short = np.argsort(f_kin.mean(axis=1), kind="stable")[:SHORTLIST]   # the best three
+    assert len(cands) > SHORTLIST
+    dyn = assess([cands[k] for k in short], DET, ARENA, s.steps, s.seed, lives=lives[:2],
+                 mode="dynamic")
+    f = np.concatenate([f_kin[short], fitness(dyn["collisions"], dyn["score"], s.steps)],
+                       axis=1).mean(axis=1)
+    assert champ["program"] == str(cands[short[int(np.argmin(f))]])
     v = champ["validation"]
-    assert v["dynamic_trials"] == 2 and v["candidate_dynamic_mean_hits"] == \
-        dyn["score"].mean(axis=1).round(3).tolist()
+    assert v["dynamic_trials"] == 2 and v["shortlist"] == short.tolist()
+    assert v["shortlist_dynamic_mean_hits"] == dyn["score"].mean(axis=1).round(3).tolist()
     assert v["fitness"] == pytest.approx(f.min())
     with pytest.raises(InputError, match="validate-dynamic"):
         replace(SMALL, validate_dynamic=21)

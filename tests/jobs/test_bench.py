@@ -142,3 +142,37 @@ def test_text_is_what_the_run_echoed_part_by_part(tmp_path):
     assert list(out["rates"]) == ["plain", "dynamic mode, 1 robot", "dynamic mode, batch of 100",
                                   "kinematic, 1 robot", "kinematic, batch of 2", "kinematic, batch of 3"]
     assert "cost per robot-step: 2: " in text(out) and "us an IR ray" in text(out)
+
+
+def test_an_evolution_beside_the_default_one_is_the_evolve_of_its_options(tmp_path):
+    """``bench --evolve --vary V --validate-dynamic N``: the second evolution is ``evolve``'s with
+    those options (the envelope file's half-widths included), and its row gives the ratio of
+    the two walls of one run."""
+    from khepera_s2r.jobs.bench import _beside_text, _evolve, _options
+    from khepera_s2r.jobs.evolution import run
+    from khepera_s2r.jobs.evolve import with_envelope
+    from khepera_s2r.evolve.settings import Settings
+
+    progs = [Program.parse(p) for p in PROGS]
+    beside = {"vary": "robot,lamps", "validate_dynamic": 1}
+    s = Settings(population=6, generations=2, steps=40, seed=3,
+                 **with_envelope(beside))
+    assert s.vary == "lamps,robot" and s.envelope_speed == 0.08 and s.validate_dynamic == 1
+    anchor = (progs, DET, ARENA, (0.5, 0.5, 0.0), 15)
+    base, other = (_evolve(ARENA, DET, 1, 1000.0, 1000.0, anchor, t)
+                   for t in (Settings(population=6, generations=2, steps=40, seed=3), s))
+    assert other["evolve_champion"] == run(s, ARENA, DET, tmp_path / "run", progress=False)["program"]
+    other["options"] = _options(beside)
+    row = _beside_text(base, other)
+    assert row.startswith("beside it, the same with --vary robot,lamps --validate-dynamic 1: ")
+    assert f"{other['evolve_s'] / base['evolve_s']:.2f}x the default's" in row
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--vary", "lamps"), "--vary: times an evolution beside the default one: give --evolve too"),
+    (("--evolve", "--vary", "wheels"), "--vary"),
+])
+def test_bench_beside_needs_evolve_and_a_known_vary(cli, args, words):
+    r = cli("bench", "--steps", 5, "--robots", 2, *args)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert words in r.stderr and "Traceback" not in r.stderr
