@@ -77,7 +77,7 @@ def cli():
 
 def pytest_collection_modifyitems(items):
     # The README's install block (a fresh environment, then `khepera-s2r evolve`) first: its run
-    # is the session's `paper_run`, which is then not evolved a second time.
+    # is the session's `default_run`, which is then not evolved a second time.
     items.sort(key=lambda item: "pip install" not in item.nodeid)
 
 
@@ -93,9 +93,16 @@ def _evolved(tmp_path_factory, name: str, *args) -> Path:
 
 
 @pytest.fixture(scope="session")
-def paper_run(tmp_path_factory) -> Path:
-    """``khepera-s2r evolve`` with its defaults (the paper's run, seed 0)."""
+def default_run(tmp_path_factory) -> Path:
+    """``khepera-s2r evolve`` with its defaults (``--vary lamps,robot --validate-dynamic 4``,
+    seed 0)."""
     return _evolved(tmp_path_factory, "evolve-seed0")
+
+
+@pytest.fixture(scope="session")
+def paper_run(tmp_path_factory) -> Path:
+    """``khepera-s2r evolve --vary none``: the paper's run, seed 0."""
+    return _evolved(tmp_path_factory, "paper-seed0", "--vary", "none")
 
 
 @pytest.fixture(scope="session")

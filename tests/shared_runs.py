@@ -9,6 +9,6 @@ from pathlib import Path
 
 def shared_run(tmp_path_factory, name: str) -> Path:
     """Where the session keeps the run ``name`` (made by conftest's ``_evolved``, or published
-    there by the README's install block, which runs first and evolves the paper's run by the same
+    there by the README's install block, which runs first and evolves the default run by the same
     command)."""
     return tmp_path_factory.getbasetemp() / "shared-runs" / name

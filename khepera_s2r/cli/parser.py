@@ -132,7 +132,8 @@ def _evolution_commands(add) -> None:
     _task_option(sp)
     _live_option(sp, "the life (lived at its period on the wall clock)")
 
-    sp = add("evolve", cmd_evolve, "evolve a controller (the paper's experiment by default)")
+    sp = add("evolve", cmd_evolve, "evolve a controller (one that transfers by default; "
+             "--vary none: the paper's run)")
     # no defaults here: with --resume, an option left out is taken from the checkpoint
     sp.add_argument("--population", type=int, help="default 100")
     sp.add_argument("--generations", type=int, help="default 100; with --resume, a larger N "
@@ -151,13 +152,14 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--vary", metavar="none|lamps|robot|lamps,robot",
                     help="lamps: a random lamp layout every generation; robot: every life a robot "
                     "of its own from the envelope (--envelope); either way the champion is chosen "
-                    "on validation lives (default none: the arena and robot as they are)")
+                    "on validation lives (default lamps,robot with --validate-dynamic 4 for the "
+                    "lamp task: a champion that transfers; none: the paper's exact run)")
     sp.add_argument("--envelope", metavar="FILE", help="what --vary robot varies, and how far "
                     "(default hardware/envelope.toml)")
     sp.add_argument("--validate-dynamic", type=int, metavar="N",
                     help="choose the champion among the 3 best on the 20 validation lives, N of "
                     "those lives lived again in the dynamic mode (the URDF in Bullet), their "
-                    "fitness in the mean (default 0)")
+                    "fitness in the mean (default 4 without --vary, else 0)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",

@@ -38,6 +38,23 @@ class Evolved:
     out: Path
 
 
+# What a fresh ``evolve`` of the lamp task runs when not given ``--vary``: robots and lamp
+# layouts that differ life by life, the champion chosen partly in the dynamic mode, so that the
+# first command a user runs evolves a champion that keeps its hits in the other physics, at a slow
+# link's period and on other robots (docs/reality-gap.md). ``--vary none`` is the paper's exact
+# run. ``Settings``' own defaults stay the paper's: every other caller (bench, the tests) means
+# the paper unless it says otherwise.
+TRANSFER_DEFAULT = {"vary": "lamps,robot", "validate_dynamic": 4}
+
+
+def cli_defaults(given: dict) -> dict:
+    """``given`` with ``TRANSFER_DEFAULT`` for a fresh run of the lamp task that leaves out
+    ``vary`` (a ``validate_dynamic`` given is kept); a ``vary`` given means what it always has."""
+    if given.get("task", "lamps") != "lamps" or "vary" in given:
+        return given
+    return TRANSFER_DEFAULT | given
+
+
 def with_envelope(given: dict, envelope: str | None = None, resume: bool = False) -> dict:
     """The ``Settings`` fields given, ``--vary`` checked, and with --vary robot (or an
     ``envelope`` file given to a resume) the envelope's half-widths."""
@@ -57,7 +74,10 @@ def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
     """``given``: the ``Settings`` fields the user set (a resumed run takes the rest from its
     checkpoint in ``resume``, a fresh one the defaults). ``envelope``: the file of a fresh
     ``--vary robot`` run's half-widths (default hardware/envelope.toml); a resumed run keeps its
-    checkpoint's unless one is given."""
+    checkpoint's unless one is given. A fresh run of the lamp task without ``vary`` takes
+    ``TRANSFER_DEFAULT``."""
+    if not resume:
+        given = cli_defaults(given)
     given = with_envelope(given, envelope, resume=bool(resume))
     if resume:
         if out:
@@ -83,6 +103,11 @@ def run(given: dict, arena_name: str | None = None, perceptrons=None, out=None, 
     return Evolved(champ, p.settings, p.out)
 
 
+def _count(x) -> str:
+    """A life's count, or (a float) the validation lives' mean."""
+    return f"{x:.2f}" if isinstance(x, float) else str(x)
+
+
 def text(e: Evolved) -> str:
     champ, score = e.champion, TASKS[e.settings.task].score_name
     # the last generation's best, scored where that generation lived (or on the validation
@@ -93,8 +118,8 @@ def text(e: Evolved) -> str:
     where = (f"chosen after generation {g}, on the {lives}" if "validation" in champ
              else f"the best of generation {g}; in that generation's "
              + ("life" if e.settings.trials == 1 else f"{e.settings.trials} lives"))
-    lines = [f"champion ({where}: fitness {champ['fitness']:.4f}, {champ[score]} {score}, "
-             f"{champ['collisions']} collisions):", f"  {champ['program']}"]
+    lines = [f"champion ({where}: fitness {champ['fitness']:.4f}, {_count(champ[score])} {score}, "
+             f"{_count(champ['collisions'])} collisions):", f"  {champ['program']}"]
     h = champ["held_out"]
     if "validation" in champ:
         v = champ["validation"]

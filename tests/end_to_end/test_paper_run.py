@@ -1,7 +1,7 @@
-"""The paper's experiment end to end (slow): ``khepera-s2r evolve`` with its defaults (100
-programs, 100 generations, 2000-step lives, seed 0; the session's ``paper_run``), then
+"""The paper's experiment end to end (slow): ``khepera-s2r evolve --vary none`` (the paper's
+setting: 100 programs, 100 generations, 2000-step lives, seed 0; the session's ``paper_run``), then
 ``khepera-s2r assess`` of its champion beside the hand-written light shuttle and light seeker and
-100 random programs on the 20 held-out trials, as the README runs it: the table "Does it find the
+100 random programs on the 20 held-out trials, as docs/phototaxis.md runs it: the table "Does it find the
 lamps?", and the ray counts of the Benchmark.
 
 The run is deterministic: its champion, its scores and the table are held exactly as the README

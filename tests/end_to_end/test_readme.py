@@ -13,9 +13,10 @@ would paste it after ``source .venv/bin/activate``: exit 0, no traceback, nothin
 A block whose lines another block runs, in order, is run there (``covered_by``).
 
 A block that reads a paper-scale run's folder without running ``evolve`` itself (``runs/evolve-seed0/``,
-``runs/vary-seed0/``, ``runs/avoid-seed0/``) gets that folder copied into its copy of the clone from the session fixture
-that evolves it once by the same command (``FIXTURES``, keyed on the folder names the pages use;
-``paper_run``, ``lamps_run`` and ``avoid_run`` in tests/conftest.py). Such a block must be slow.
+``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``) gets that folder copied into its copy of
+the clone from the session fixture that evolves it once by the same command (``FIXTURES``, keyed on
+the folder names the pages use; ``default_run``, ``paper_run``, ``lamps_run`` and ``avoid_run`` in
+tests/conftest.py). Such a block must be slow.
 
 Where a page shows what a block prints, a ``text`` block follows it (after any prose, before the
 next shell block) with the marker ``<!-- readme-output -->`` on the line before its fence: each of
@@ -43,8 +44,8 @@ FENCE = re.compile(r"```(\w*)")
 SHELLS = ("sh", "bash")
 TIMEOUT_S = {"quick": 300, "slow": 3600}
 # a folder the pages read -> the session fixture (tests/conftest.py) that evolves it
-FIXTURES = {"runs/evolve-seed0": "paper_run", "runs/vary-seed0": "lamps_run",
-            "runs/avoid-seed0": "avoid_run"}
+FIXTURES = {"runs/evolve-seed0": "default_run", "runs/paper-seed0": "paper_run",
+            "runs/vary-seed0": "lamps_run", "runs/avoid-seed0": "avoid_run"}
 # Blocks that fail until a fix lands elsewhere, by a command they contain (strict: once the fix
 # is merged the test says so, and the entry goes).
 AWAITING: dict[str, str] = {}   # a block's text -> why it is expected to fail (strict xfail)
@@ -245,8 +246,8 @@ def test_a_block_runs_as_written(tmp_path, request, block):
 
 
 def _publish(block: Block, work: Path, request) -> None:
-    """A block that evolved the paper's run by the default command hands it to the session (the
-    ``paper_run`` fixture): the same seed gives the same bits, so it is not evolved twice."""
+    """A block that evolved by the default command hands its run to the session (the
+    ``default_run`` fixture): the same seed gives the same bits, so it is not evolved twice."""
     if not re.search(r"khepera-s2r evolve$", block.text, re.M):
         return
     from shared_runs import shared_run

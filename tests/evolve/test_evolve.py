@@ -179,7 +179,9 @@ def _one_line_error(proc, *words):
 
 
 TINY = Settings(population=6, generations=3, steps=60, seed=4)
-TINY_ARGS = ["--population", 6, "--steps", 60, "--seed", 4, "--workers", 1, "--quiet"]
+# the paper's setting (the CLI's default varies lamps and robots: tests/evolve/test_transfer.py)
+TINY_ARGS = ["--population", 6, "--steps", 60, "--seed", 4, "--workers", 1, "--quiet",
+             "--vary", "none"]
 
 
 def test_resume_takes_its_settings_from_the_checkpoint_and_extends(tmp_path):
@@ -365,12 +367,13 @@ def test_evolve_cli_runs_and_simulate_replays_the_champion(tmp_path):
 
 
 def test_an_extended_run_names_whose_life_its_champion_line_scores(tmp_path):
-    """README Workflow 1's quick run extended to 25 generations: generation 24's one start is one
-    from which no program finds a lamp, so its best (the elite kept from generation 19) scores 0
-    hits there; the line says so, and the held-out trials, the champion's measure, are unchanged."""
+    """README Workflow 1's quick run in the paper's setting (``--vary none``), extended to 25
+    generations: generation 24's one start is one from which no program finds a lamp, so its best
+    (the elite kept from generation 19) scores 0 hits there; the line says so, and the held-out
+    trials, the champion's measure, are unchanged."""
     out = tmp_path / "quick"
     first = _cli("evolve", "--population", 10, "--steps", 200, "--generations", 20, "--seed", 4,
-                 "--workers", 1, "--quiet", "--out", out)
+                 "--workers", 1, "--quiet", "--vary", "none", "--out", out)
     assert first.returncode == 0, first.stderr
     more = _cli("evolve", "--resume", out, "--generations", 25, "--quiet")
     assert more.returncode == 0, more.stderr
@@ -425,8 +428,8 @@ def test_varied_robots_give_the_same_champion_with_any_workers_and_after_a_resum
 def test_vary_robot_mistakes_are_one_line(tmp_path):
     out = tmp_path / "run"
     _one_line_error(_cli("evolve", "--vary", "robots", "--out", out), "--vary", "'robots'")
-    _one_line_error(_cli("evolve", "--envelope", HARDWARE / "envelope.toml", "--out", out),
-                    "--envelope", "--vary robot")
+    _one_line_error(_cli("evolve", "--vary", "lamps", "--envelope", HARDWARE / "envelope.toml",
+                         "--out", out), "--envelope", "--vary robot")
     _one_line_error(_cli("assess", PROGRAMS / "avoider.sexp", "--vary",
                          "lamps,robot", "--task", "avoid"), "--vary", "lamp task")
     assert not out.exists()

@@ -12,9 +12,12 @@ from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program
 from khepera_s2r.evolve.fitness import Life, evaluate
 from khepera_s2r.evolve.lives import held_out_lives
+from khepera_s2r.evolve.settings import Settings
+from khepera_s2r.jobs.evolve import TRANSFER_DEFAULT, cli_defaults, plan
 from khepera_s2r.jobs.simulate import simulate
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import load_arena
+from khepera_s2r.sim.envelope import Envelope, load_envelope
 
 PROGRAMS = Path(__file__).resolve().parents[2] / "khepera_s2r" / "control" / "programs"
 SHUTTLE, SEEKER = PROGRAMS / "light_shuttle.sexp", PROGRAMS / "light_seeker.sexp"
@@ -119,6 +122,9 @@ def test_evolve_period_is_recorded_and_the_default_keeps_its_bits(cli, tmp_path)
     check, champ = runs["0.15"]
     assert check["settings"]["period_s"] == champ["settings"]["period_s"] == 0.15
     assert runs["default"][1]["settings"]["period_s"] == 0.1
+    # the CLI's default run varies lamps and robots and validates in the dynamic mode
+    assert {k: runs["default"][1]["settings"][k] for k in TRANSFER_DEFAULT} == TRANSFER_DEFAULT
+    assert runs["default"][1]["validation"]["dynamic_trials"] == 4
     # a resume keeps the period, and refuses another one in one line
     r = cli("evolve", "--resume", tmp_path / "0.15", "--period", 0.1, "--quiet")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
@@ -126,6 +132,19 @@ def test_evolve_period_is_recorded_and_the_default_keeps_its_bits(cli, tmp_path)
     r = cli("evolve", "--resume", tmp_path / "0.15", "--generations", 3, "--workers", 1, "--quiet")
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "0.15" / "champion.json").read_text())["settings"]["period_s"] == 0.15
+
+
+def test_the_cli_default_is_the_transfer_setting_and_none_the_papers():
+    """``evolve`` without ``--vary``: lamps and robots varied, 4 dynamic validation lives (a
+    ``--validate-dynamic`` given is kept); ``--vary`` given, any value, means what it always did;
+    another task and a resume (which takes its checkpoint's) are left alone."""
+    envelope = {f"envelope_{k}": v for k, v in zip(Envelope._fields, load_envelope(None))}
+    assert plan({}).settings == Settings(**TRANSFER_DEFAULT, **envelope)
+    assert plan({"validate_dynamic": 0}).settings == Settings(vary="lamps,robot", **envelope)
+    assert plan({"vary": "none"}).settings == Settings()
+    assert plan({"vary": "lamps"}).settings == Settings(vary="lamps")
+    assert plan({"task": "avoid"}).settings == Settings(task="avoid")
+    assert cli_defaults({"task": "lamps", "seed": 3}) == {"task": "lamps", "seed": 3, **TRANSFER_DEFAULT}
 
 
 @pytest.mark.parametrize("value", ["0", "-1", "inf", "nan"])
@@ -136,23 +155,38 @@ def test_a_bad_evolve_period_is_one_line_and_exit_2(cli, tmp_path, value):
 
 
 # docs/reality-gap.md, "The default champion across the gap": what `assess --transfer --trials 8
-# --vary lamps` prints for the champion of `khepera-s2r evolve`, and its fifth life in both modes.
-CHAMPION_TRANSFER = {"kinematic": (13.62, 5.00), "dynamic": (7.12, 1.25),
-                     "deploy_period": (13.00, 5.25)}
+# --vary lamps,robot` prints for the champions of `khepera-s2r evolve` and `evolve --vary none` and
+# for the hand-written light shuttle (hits, collisions in each world), and the paper champion's
+# fifth life in both modes.
+TRANSFER = {"default": {"kinematic": (22.25, 7.00), "dynamic": (23.00, 12.50),
+                        "deploy_period": (19.12, 3.88), "robots": (21.38, 9.50)},
+            "paper": {"kinematic": (13.62, 5.00), "dynamic": (7.12, 1.25),
+                      "deploy_period": (13.00, 5.25), "robots": (11.75, 9.75)},
+            "shuttle": {"kinematic": (15.50, 0.00), "dynamic": (14.38, 0.00),
+                        "deploy_period": (4.38, 0.00), "robots": (11.25, 0.00)}}
+# issue 27's goals for the default champion: its share of its kinematic hits kept in each world
+KEPT = {"dynamic": 0.85, "deploy_period": 0.80, "robots": 0.80}
 FIFTH_LIFE = {"kinematic": (16, 10), "dynamic": (1, 1)}
 STANDS_FROM_STEP = 90
 
 
 @pytest.mark.slow
-def test_the_default_champion_across_the_gap(paper_run, cli, figures):
+def test_the_champions_across_the_gap(default_run, paper_run, cli, figures):
     champion = paper_run / "champion.json"
-    row = _json(cli("assess", champion, "--transfer", "--trials", 8, "--vary", "lamps", "--json",
-                    timeout=900))["rows"][0]
-    for world, (hits, collisions) in CHAMPION_TRANSFER.items():
-        for name, printed in (("hits", hits), ("collisions", collisions)):
-            per_life = np.array(row[world][name], float)
-            tol = max(3 * per_life.std(ddof=1) / np.sqrt(len(per_life)), 0.25)
-            figures.check(f"{world}: mean {name}", per_life.mean(), printed, tol)
+    rows = _json(cli("assess", default_run / "champion.json", champion, SHUTTLE, "--transfer",
+                     "--trials", 8, "--vary", "lamps,robot", "--json", timeout=1800))["rows"]
+    means = {}
+    for row, (name, worlds) in zip(rows, TRANSFER.items()):
+        for world, (hits, collisions) in worlds.items():
+            for what, printed in (("hits", hits), ("collisions", collisions)):
+                per_life = np.array(row[world][what], float)
+                tol = max(3 * per_life.std(ddof=1) / np.sqrt(len(per_life)), 0.25)
+                means[name, world, what] = per_life.mean()
+                figures.check(f"{name}, {world}: mean {what}", per_life.mean(), printed, tol)
+    for world, share in KEPT.items():
+        kept = means["default", world, "hits"] / means["default", "kinematic", "hits"]
+        assert kept >= share, (world, kept)
+    assert means["default", "kinematic", "hits"] >= means["shuttle", "kinematic", "hits"]
     program = Program.load(champion)
     assert not set(str(program).replace("(", " ").split()) & {"IOL", "IOR", "IOF", "IOB"}
     room, pose, seed = held_out_lives(0, load_arena("paper"), 8, "lamps")[4]
