@@ -159,7 +159,7 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--validate-dynamic", type=int, metavar="N",
                     help="choose the champion among the 3 best on the 20 validation lives, N of "
                     "those lives lived again in the dynamic mode (the URDF in Bullet), their "
-                    "fitness in the mean (default 4 without --vary, else 0)")
+                    "fitness in the mean (default 4 for the lamp task without --vary, else 0)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",
