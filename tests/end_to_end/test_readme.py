@@ -10,7 +10,8 @@ A block without one fails a fast test that names the page and the line. Each run
 ``bash -e -o pipefail`` in a fresh copy of the clone (so ``runs/`` and ``logs/`` land there, and
 ``KHEPERA_S2R_HOME`` points at it) with the installed ``khepera-s2r`` first on the PATH, as a user
 would paste it after ``source .venv/bin/activate``: exit 0, no traceback, nothing left running.
-A block whose lines another block runs, in order, is run there (``covered_by``).
+A block whose lines another block runs, in order, is run there (``covered_by``). The blocks that
+drive the fake robot, which runs in real time, run side by side (``side_by_side_blocks``).
 
 A block that reads a paper-scale run's folder without running ``evolve`` itself (``runs/evolve-seed0/``,
 ``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``) gets that folder copied into its copy of
@@ -31,6 +32,7 @@ import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -211,15 +213,19 @@ def clone_copy(dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.parametrize("block", list(params()))
-def test_a_block_runs_as_written(tmp_path, request, block):
-    """Exit 0, no traceback, the output the page shows, and nothing left running: the block runs
-    in its own session, and any process of it still alive after it ends is a failure (and is
-    killed)."""
-    work = clone_copy(tmp_path / "khepera-s2r")
-    for folder, fixture in block.fixtures():
-        shutil.copytree(request.getfixturevalue(fixture), work / folder)
-    script, out = tmp_path / "block.sh", tmp_path / "output.txt"
+def real_time(block: Block) -> bool:
+    """A block that drives the fake robot, whose clock is the wall's: it mostly waits."""
+    return "fake-robot" in block.text or "khepera-sim://" in block.text
+
+
+def run_block(block: Block, tmp: Path, folders: dict[str, Path]) -> tuple[int | None, str, list, Path]:
+    """Run the block in a fresh copy of the clone holding ``folders`` (a run folder -> the
+    fixture's copy): its exit code (None if it timed out), its output, what it left running,
+    and the copy."""
+    work = clone_copy(tmp / "khepera-s2r")
+    for folder, source in folders.items():
+        shutil.copytree(source, work / folder)
+    script, out = tmp / "block.sh", tmp / "output.txt"
     script.write_text(block.text)
     env = os.environ | {"KHEPERA_S2R_HOME": str(work),
                         "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
@@ -234,7 +240,36 @@ def test_a_block_runs_as_written(tmp_path, request, block):
         except subprocess.TimeoutExpired:
             code = None
         left = _kill_session(proc.pid)
-    text = out.read_text()
+    return code, out.read_text(), left, work
+
+
+@pytest.fixture(scope="session")
+def side_by_side_blocks(request, tmp_path_factory):
+    """The selected real-time blocks, all started at the first one's need, by node id: side by
+    side they take about the wall time of the longest."""
+    chosen = [i for i in request.session.items
+              if getattr(i, "originalname", None) == "test_a_block_runs_as_written"
+              and real_time(i.callspec.params["block"]) and not i.get_closest_marker("skip")]
+    folders = {i.nodeid: {folder: request.getfixturevalue(fixture)
+                          for folder, fixture in i.callspec.params["block"].fixtures()}
+               for i in chosen}
+    with ThreadPoolExecutor(max(len(chosen), 1)) as pool:
+        yield {i.nodeid: pool.submit(run_block, i.callspec.params["block"],
+                                     tmp_path_factory.mktemp("block"), folders[i.nodeid])
+               for i in chosen}
+
+
+@pytest.mark.parametrize("block", list(params()))
+def test_a_block_runs_as_written(tmp_path, request, block):
+    """Exit 0, no traceback, the output the page shows, and nothing left running: the block runs
+    in its own session, and any process of it still alive after it ends is a failure (and is
+    killed). Blocks that drive the fake robot run side by side (``side_by_side_blocks``)."""
+    if real_time(block):
+        code, text, left, work = request.getfixturevalue("side_by_side_blocks")[
+            request.node.nodeid].result()
+    else:
+        code, text, left, work = run_block(block, tmp_path, {
+            folder: request.getfixturevalue(fixture) for folder, fixture in block.fixtures()})
     tail = "\n".join(text.splitlines()[-15:])
     assert code is not None, f"{block.where}: still running after {TIMEOUT_S[block.speed]} s\n{tail}"
     assert code == 0, f"{block.where}: exit {code}\n{tail}"

@@ -156,37 +156,40 @@ def test_a_bad_evolve_period_is_one_line_and_exit_2(cli, tmp_path, value):
 
 # docs/reality-gap.md, "The default champion across the gap": what `assess --transfer --trials 8
 # --vary lamps,robot` prints for the champions of `khepera-s2r evolve` and `evolve --vary none` and
-# for the hand-written light shuttle (hits, collisions in each world), and the paper champion's
-# fifth life in both modes.
-TRANSFER = {"default": {"kinematic": (22.25, 7.00), "dynamic": (23.00, 12.50),
-                        "deploy_period": (19.12, 3.88), "robots": (21.38, 9.50)},
-            "paper": {"kinematic": (13.62, 5.00), "dynamic": (7.12, 1.25),
-                      "deploy_period": (13.00, 5.25), "robots": (11.75, 9.75)},
-            "shuttle": {"kinematic": (15.50, 0.00), "dynamic": (14.38, 0.00),
-                        "deploy_period": (4.38, 0.00), "robots": (11.25, 0.00)}}
+# for the hand-written light shuttle (the slow suite runs that block and holds each of its lines
+# exactly, tests/end_to_end/test_readme.py), and the paper champion's fifth life in both modes.
+GAP_PAGE = PROGRAMS.parents[2] / "docs" / "reality-gap.md"
+WORLDS = ("kinematic", "dynamic", "deploy_period", "robots")
 # issue 27's goals for the default champion: its share of its kinematic hits kept in each world
 KEPT = {"dynamic": 0.85, "deploy_period": 0.80, "robots": 0.80}
 FIFTH_LIFE = {"kinematic": (16, 10), "dynamic": (1, 1)}
 STANDS_FROM_STEP = 90
 
 
-@pytest.mark.slow
-def test_the_champions_across_the_gap(default_run, paper_run, cli, figures):
-    champion = paper_run / "champion.json"
-    rows = _json(cli("assess", default_run / "champion.json", champion, SHUTTLE, "--transfer",
-                     "--trials", 8, "--vary", "lamps,robot", "--json", timeout=1800))["rows"]
-    means = {}
-    for row, (name, worlds) in zip(rows, TRANSFER.items()):
-        for world, (hits, collisions) in worlds.items():
-            for what, printed in (("hits", hits), ("collisions", collisions)):
-                per_life = np.array(row[world][what], float)
-                tol = max(3 * per_life.std(ddof=1) / np.sqrt(len(per_life)), 0.25)
-                means[name, world, what] = per_life.mean()
-                figures.check(f"{name}, {world}: mean {what}", per_life.mean(), printed, tol)
+def page_transfer_table() -> list[dict]:
+    """The page's table, row by row: world -> (mean hits, mean collisions)."""
+    section = GAP_PAGE.read_text().split("### The default champion across the gap")[1]
+    table = section.split("<!-- readme-output -->\n```text\n")[1].split("```")[0]
+    rows = []
+    for line in table.splitlines()[3:]:
+        name, *others = line.split("|")
+        cells = [name.split()[1:3]] + [w.split()[:2] for w in others]
+        rows.append({w: tuple(map(float, c)) for w, c in zip(WORLDS, cells)})
+    return rows
+
+
+def test_the_pages_transfer_table_meets_issue_27s_goals():
+    default, paper, shuttle = page_transfer_table()
     for world, share in KEPT.items():
-        kept = means["default", world, "hits"] / means["default", "kinematic", "hits"]
+        kept = default[world][0] / default["kinematic"][0]
         assert kept >= share, (world, kept)
-    assert means["default", "kinematic", "hits"] >= means["shuttle", "kinematic", "hits"]
+    assert default["kinematic"][0] >= shuttle["kinematic"][0]
+    assert paper["dynamic"][0] / paper["kinematic"][0] < 0.6   # the paper's own loses half
+
+
+@pytest.mark.slow
+def test_the_paper_champion_stands_at_a_post_in_the_dynamic_mode(paper_run, figures):
+    champion = paper_run / "champion.json"
     program = Program.load(champion)
     assert not set(str(program).replace("(", " ").split()) & {"IOL", "IOR", "IOF", "IOB"}
     room, pose, seed = held_out_lives(0, load_arena("paper"), 8, "lamps")[4]

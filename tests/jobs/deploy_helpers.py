@@ -141,3 +141,19 @@ def run_faulty_deploy(tmp_path, program, seconds, stall_at, drop=0.01, corrupt=0
         moved = np.hypot(b["x_m"] - a["x_m"], b["y_m"] - a["y_m"])
         assert moved <= MAX_SPEED_M_S * (tb - ta) + 0.002
     return log, steps, errors, r.stdout
+
+
+def paced_deploy(tmp_path, program, seconds, baud):
+    """A deploy through a fake robot whose line takes the time of ``baud`` (the URL follows the
+    port's baud), as a user runs it; returns the log, the steps, the overruns and stdout."""
+    log_path = tmp_path / f"paced-{baud}.mcap"
+    r = run_cli("deploy", program, "--port", url(line_time="on"), "--seconds", seconds,
+                "--seed", SEED, "--baud", baud, "--log", log_path, timeout=seconds + 60)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    first, *_, last = r.stdout.splitlines()
+    assert first.startswith(f"link plan at {baud} baud") and last.startswith("deploy finished: ")
+    log = read_log(log_path)
+    steps, overruns = int(last.split()[2]), int(last.split()[4])
+    assert_one_record_per_step(log, steps)
+    assert_full_step_records(log)
+    return log, steps, overruns, r.stdout

@@ -59,11 +59,11 @@ def count_tolerance(n: int) -> float:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("drop,corrupt,direction,baud,readme", RELIABILITY)
-def test_a_60_s_deploy_with_line_faults_and_a_stall(tmp_path, wall_follower, drop, corrupt,
+def test_a_60_s_deploy_with_line_faults_and_a_stall(request, side_by_side, drop, corrupt,
                                                     direction, baud, readme):
-    """The README's reliability figures (``pytest -m slow -s`` prints them)."""
-    log, steps, errors, out = run_faulty_deploy(tmp_path, wall_follower, 60, 2, drop, corrupt,
-                                                direction, baud)
+    """The README's reliability figures (``pytest -m slow -s`` prints them), each deploy lived
+    beside the other 60-s deploys."""
+    log, steps, errors, out = side_by_side[request.node.nodeid].result()
     link = log.steps[-1]["link"]
     unknown = sum(s["true_pose"] is None for s in log.steps)
     worst = max(s["link"]["latency_ms_max"] for s in log.steps)

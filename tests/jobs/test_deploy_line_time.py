@@ -13,28 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deploy_helpers import (FAST, PERIOD, SEED, WALL_FOLLOWER, assert_full_step_records,
-                            assert_one_record_per_step, run_cli, step_times, url)
+from deploy_helpers import FAST, PERIOD, WALL_FOLLOWER, paced_deploy, run_cli, step_times, url
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program
 from khepera_s2r.jobs.simulate import simulate
 from khepera_s2r.logbook.reader import read_log
-
-
-def paced_deploy(tmp_path, program, seconds, baud):
-    """A deploy through a fake robot whose line takes the time of ``baud`` (the URL follows the
-    port's baud), as a user runs it; returns the log, the steps, the overruns and stdout."""
-    log_path = tmp_path / f"paced-{baud}.mcap"
-    r = run_cli("deploy", program, "--port", url(line_time="on"), "--seconds", seconds,
-                "--seed", SEED, "--baud", baud, "--log", log_path, timeout=seconds + 60)
-    assert r.returncode == 0 and r.stderr == "", r.stderr
-    first, *_, last = r.stdout.splitlines()
-    assert first.startswith(f"link plan at {baud} baud") and last.startswith("deploy finished: ")
-    log = read_log(log_path)
-    steps, overruns = int(last.split()[2]), int(last.split()[4])
-    assert_one_record_per_step(log, steps)
-    assert_full_step_records(log)
-    return log, steps, overruns, r.stdout
 
 
 def test_at_38400_baud_the_line_holds_10_hz_with_no_plan(tmp_path, wall_follower):
@@ -116,10 +99,10 @@ def test_a_champion_evolved_across_periods_is_warned_only_outside_them(tmp_path)
 
 @pytest.mark.slow
 @pytest.mark.parametrize("baud,period,line_use", [(9600, 0.15, 0.65), (38400, 0.1, 0.28)])
-def test_a_60_s_deploy_keeps_its_planned_period(tmp_path, wall_follower, baud, period, line_use):
+def test_a_60_s_deploy_keeps_its_planned_period(request, side_by_side, baud, period, line_use):
     """The README's line-time figures: the wall follower for 60 s through the pacing fake
-    (line use as measured once, within 10 points)."""
-    log, steps, overruns, out = paced_deploy(tmp_path, wall_follower, 60, baud)
+    (line use as measured once, within 10 points), lived beside the other 60-s deploys."""
+    log, steps, overruns, out = side_by_side[request.node.nodeid].result()
     link = log.steps[-1]["link"]
     gaps = np.diff(step_times(log))
     print(f"\n60 s at {baud} baud: {out.splitlines()[0]}; {steps} steps, {overruns} overruns "

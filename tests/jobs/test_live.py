@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -289,10 +290,13 @@ def deploy_through_the_fake(tmp_path, name: str, watched: bool, seconds: float =
 
 @pytest.mark.slow
 def test_a_viewer_does_not_slow_a_60_s_deploy(tmp_path):
-    """Without a viewer, with one subscribed to every channel, without again: the watched run's
-    completed steps, overruns and median period are within the unwatched runs' spread (or the
-    host's noise floor: a step, an overrun, half a millisecond)."""
-    runs = [deploy_through_the_fake(tmp_path, f"run{k}", watched=k == 1) for k in range(3)]
+    """Three deploys side by side, so that they share the host's load: one with a viewer
+    subscribed to every channel, two without. The watched run's completed steps, overruns and
+    median period are within the unwatched runs' spread (or the host's noise floor: a step, an
+    overrun, half a millisecond)."""
+    with ThreadPoolExecutor(3) as pool:
+        runs = list(pool.map(lambda k: deploy_through_the_fake(tmp_path, f"run{k}", k == 1),
+                             range(3)))
     print("\n" + "\n".join(f"{'watched  ' if k == 1 else 'unwatched'}: {s} steps, {o} overruns, "
                            f"median period {m * 1e3:.2f} ms" for k, (s, o, m) in enumerate(runs)))
     (s0, o0, m0), (s1, o1, m1), (s2, o2, m2) = runs
