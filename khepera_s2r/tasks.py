@@ -6,7 +6,9 @@ compiled loops for the distances and the hits.
 
 - ``LampTask`` (``lamps``, the paper's): find the lamps. A hit is the robot's centre entering
   ``HIT_RADIUS_M`` of a lit lamp; that lamp counts again once the robot has been ``REARM_RADIUS_M``
-  away. F = C/S + (S - (S/10) H)/S.
+  away. F = C/S + (S - (S/10) H)/S: a collision costs 10/S of a hit (1/200 in a 2000-step life).
+  With a collision price P (hits a collision costs, ``evolve --collision-price``) the collision
+  term is P (S/10) C / S instead, so F = 1 - (H - P C)/10 at any S.
 - ``AvoidTask`` (``avoid``): explore without touching anything. The score V is the number of
   ``CELL_M`` grid cells the centre has visited, of V_max in the arena; F = (2 C + V_max - V) / V_max,
   so a collision costs as much as two cells.
@@ -50,25 +52,29 @@ def _lamp_events(x, y, lx, ly, armed, score, index, hit_m, rearm_m, event):
             score[k] += 1
 
 
-def lamp_fitness(collisions, hits, steps: int):
-    """The paper's F = w1 C / S + (S - w2 H) / S with w1 = 1, w2 = S / 10; lower is better."""
+def lamp_fitness(collisions, hits, steps: int, collision_price: float | None = None):
+    """The paper's F = w1 C / S + (S - w2 H) / S with w2 = S / 10 and w1 = 1, or with a
+    ``collision_price`` w1 = price x w2 (a collision costs that many hits); lower is better."""
     c, h = np.asarray(collisions, float), np.asarray(hits, float)
-    return c / steps + (steps - (steps / 10) * h) / steps
+    w1 = 1.0 if collision_price is None else collision_price * steps / 10
+    return w1 * c / steps + (steps - (steps / 10) * h) / steps
 
 
 class LampTask:
     name, score_name = "lamps", "hits"
 
-    def __init__(self, lamps_xy, index=None):
-        """``lamps_xy`` (L, 2) the lit lamps; ``index`` their numbers in the arena (events name them)."""
+    def __init__(self, lamps_xy, index=None, collision_price: float | None = None):
+        """``lamps_xy`` (L, 2) the lit lamps; ``index`` their numbers in the arena (events name
+        them); ``collision_price`` the fitness's (``lamp_fitness``)."""
+        self.collision_price = collision_price
         self.lamps = np.asarray(lamps_xy, float).reshape(-1, 2)
         self.index = np.arange(len(self.lamps)) if index is None else np.asarray(index, int)
         self._lx, self._ly = self.lamps[:, 0].copy(), self.lamps[:, 1].copy()
 
     @classmethod
-    def for_arena(cls, arena) -> "LampTask":
+    def for_arena(cls, arena, collision_price: float | None = None) -> "LampTask":
         lit = [i for i, lp in enumerate(arena.lamps) if lp.on]
-        return cls([[arena.lamps[i].x_m, arena.lamps[i].y_m] for i in lit], lit)
+        return cls([[arena.lamps[i].x_m, arena.lamps[i].y_m] for i in lit], lit, collision_price)
 
     def distances(self, x, y) -> np.ndarray:
         """(N, L) from robot centres to the lit lamps."""
@@ -89,7 +95,7 @@ class LampTask:
         return event
 
     def fitness(self, collisions, steps: int) -> np.ndarray:
-        return lamp_fitness(collisions, self.score, steps)
+        return lamp_fitness(collisions, self.score, steps, self.collision_price)
 
 
 class AvoidTask:
@@ -139,5 +145,8 @@ def nearest_lamp(arena, pose) -> tuple[int, float] | None:
 TASKS = {LampTask.name: LampTask, AvoidTask.name: AvoidTask}
 
 
-def make_task(name: str, arena):
-    return TASKS[name].for_arena(arena)
+def make_task(name: str, arena, collision_price: float | None = None):
+    """The task ``name`` in ``arena``; a collision price is the lamp task's (Settings checks)."""
+    if collision_price is None:
+        return TASKS[name].for_arena(arena)
+    return TASKS[name].for_arena(arena, collision_price)

@@ -60,6 +60,18 @@ def test_the_avoid_task_counts_each_cell_once_and_charges_collisions():
     assert lamp_fitness(4, 10, 2000) == pytest.approx(4 / 2000)
 
 
+def test_a_collision_price_is_hits_at_any_life_length():
+    """With a price P, F = 1 - (H - P C)/10 whatever the steps; without, the paper's bits."""
+    for steps in (200, 1333, 2000):
+        assert lamp_fitness(4, 10, steps, 0.1) == pytest.approx(1 - (10 - 0.1 * 4) / 10)
+        assert lamp_fitness(5, 3, steps, 0.1) == pytest.approx(lamp_fitness(0, 2.5, steps, 0.1))
+    c, h = np.array([0, 3, 17]), np.array([2, 0, 11])
+    assert (lamp_fitness(c, h, 2000, None) == c / 2000 + (2000 - 200 * h) / 2000).all()
+    task = make_task("lamps", PAPER, 0.1)
+    task.reset(np.array([0.5]), np.array([0.5]))
+    assert task.fitness(np.array([10]), 2000)[0] == pytest.approx(1.1)
+
+
 @pytest.mark.parametrize("task", ["lamps", "avoid"])
 def test_the_batched_evaluator_scores_a_task_as_the_single_robot_does(task):
     det = load_detectors()

@@ -162,6 +162,9 @@ def _evolution_commands(add) -> None:
                     "fitness in the mean (default 4 for the lamp task without --vary, else 0)")
     sp.add_argument("--trials", type=int, metavar="K",
                     help="lives per program per generation; fitness is their mean (default 1)")
+    sp.add_argument("--collision-price", type=float, metavar="H",
+                    help="the hits a collision costs in the lamp task's fitness (default: the "
+                    "paper's w1 = 1, 1/200 of a hit in a 2000-step life)")
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",
                     help="control period of every life in seconds (default 0.1; the period a "
                     "slow link will run, e.g. 0.15 at 9600 baud)")

@@ -59,7 +59,8 @@ def write_checkpoint(out: Path, settings: Settings, arena: Arena, detectors: Det
 
 
 _TYPE = {"int": {"type": "integer"}, "float": {"type": "number"}, "str": {"type": "string"},
-         "bool": {"type": "boolean"}}
+         "bool": {"type": "boolean"},
+         "float | None": {"anyOf": [{"type": "number"}, {"type": "null"}]}}
 
 
 def _record(cls) -> dict:

@@ -32,6 +32,7 @@ class Life:
     task: str = "lamps"
     mode: str = "kinematic"    # or "dynamic": the URDF in Bullet (``sim.dynamic``)
     envelope: Envelope | None = None
+    collision_price: float | None = None   # the lamp fitness's (tasks.lamp_fitness); None: the paper's
 
 
 @dataclass
@@ -74,7 +75,7 @@ def evaluate(programs: list[Program], detectors: Detectors, life: Life, poses: n
     world = (kept_world(life.arena, n, life.noise, life.envelope) if life.mode == "kinematic"
              else World(life.arena, n, "dynamic", life.noise, envelope=life.envelope))
     world.reset(poses, seeds)
-    task = make_task(life.task, life.arena)
+    task = make_task(life.task, life.arena, life.collision_price)
     task.reset(world.x, world.y)
     batch = CompiledBatch(programs)
     moves = NoiseBank([child(s, CONTROL) for s in seeds], 2)

@@ -126,11 +126,13 @@ def held_out_trials(seed: int, arena: Arena, trials: int):
 def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: int,
            seed: int, trials: int = 20, period_s: float = 0.1, executor=None,
            workers: int = 1, vary: str = "none", lives=None, track: bool = False,
-           task: str = "lamps", mode: str = "kinematic", envelope=None) -> dict:
+           task: str = "lamps", mode: str = "kinematic", envelope=None,
+           collision_price: float | None = None) -> dict:
     """The task's count (``score``), collisions and fitness (programs, trials) on held-out trials
     (``held_out_lives``, or the given ``lives``); with ``track`` also the step of the first hit
     (-1: none), the distance to the nearest lamp per step (programs, trials, steps + 1) and each
-    start's lamp distance. ``envelope``: each life's robot drawn from it (``sim.envelope``)."""
+    start's lamp distance. ``envelope``: each life's robot drawn from it (``sim.envelope``);
+    ``collision_price``: the fitness's (``tasks.lamp_fitness``)."""
     lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
     n, trials = len(programs), len(lives)
     out = {"score": np.zeros((n, trials), int), "collisions": np.zeros((n, trials), int),
@@ -143,7 +145,8 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
         groups.setdefault(room, []).append(k)
     for room, ks in groups.items():
         poses = np.repeat([lives[k][1] for k in ks], n, axis=0)
-        life = Life(room, steps, period_s, task=task, mode=mode, envelope=envelope)
+        life = Life(room, steps, period_s, task=task, mode=mode, envelope=envelope,
+                    collision_price=collision_price)
         res = evaluate_population(programs * len(ks), detectors, life,
                                   poses, [lives[k][2] for k in ks for _ in range(n)], executor,
                                   workers, track=track)

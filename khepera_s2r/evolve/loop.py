@@ -126,7 +126,8 @@ class Evolution:
         """The population's results over generation g's trials (their mean when several)."""
         s = self.settings
         parts = [evaluate_population(self.population, self.detectors,
-                                     Life(room, s.steps, s.period_s, task=s.task, envelope=s.envelope),
+                                     Life(room, s.steps, s.period_s, task=s.task, envelope=s.envelope,
+                                          collision_price=s.collision_price),
                                      pose, seeds, self.executor, self.workers, costs=self.costs)
                  for room, pose, seeds in generation_lives(s, self.arena, g)]
         if len(parts) == 1:
@@ -164,7 +165,7 @@ class Evolution:
         lives = validation_lives(s.seed, self.arena, layouts=s.varies("lamps"))
         val = assess(cands, self.detectors, self.arena, s.steps, s.seed, VALIDATION_TRIALS,
                      s.period_s, self.executor, self.workers, task=s.task, lives=lives,
-                     envelope=s.envelope)
+                     envelope=s.envelope, collision_price=s.collision_price)
         f = val["fitness"].mean(axis=1)   # each candidate's mean of the task's own fitness
         score = TASKS[s.task].score_name
         dyn = {}
@@ -172,7 +173,8 @@ class Evolution:
             short = np.argsort(f, kind="stable")[:SHORTLIST]
             d = assess([cands[k] for k in short], self.detectors, self.arena, s.steps, s.seed,
                        s.validate_dynamic, s.period_s, self.executor, self.workers, task=s.task,
-                       lives=lives[:s.validate_dynamic], mode="dynamic", envelope=s.envelope)
+                       lives=lives[:s.validate_dynamic], mode="dynamic", envelope=s.envelope,
+                       collision_price=s.collision_price)
             both = np.concatenate([val["fitness"][short], d["fitness"]], axis=1).mean(axis=1)
             i = int(np.argsort(both, kind="stable")[0])
             b, fit = int(short[i]), float(both[i])
@@ -203,5 +205,6 @@ class Evolution:
     def replay(self, g: int) -> Results:
         prog, pose, seed = self.trial(g)
         s = self.settings
-        life = Life(self.room(g), s.steps, s.period_s, task=s.task, envelope=s.envelope)
+        life = Life(self.room(g), s.steps, s.period_s, task=s.task, envelope=s.envelope,
+                    collision_price=s.collision_price)
         return evaluate([prog], self.detectors, life, pose, [seed], record=(0,))

@@ -50,6 +50,8 @@ class Settings:
     trials: int = 1              # lives per program per generation; fitness is their mean
     validate_dynamic: int = 0    # of the champion's validation lives, this many also lived in
                                  # the dynamic mode (the other physics), their fitness in the mean
+    collision_price: float | None = None   # hits a collision costs in the lamp fitness; None:
+                                           # the paper's w1 = 1 (10/steps of a hit)
     # the envelope's half-widths (``sim.envelope``), from hardware/envelope.toml with --vary robot
     envelope_speed: float = 0.0
     envelope_asymmetry: float = 0.0
@@ -79,6 +81,12 @@ class Settings:
             raise InputError("settings", "must be in (0, 1]", "keep")
         if self.task not in TASKS:
             raise InputError("settings", f"{self.task!r} is not one of {', '.join(TASKS)}", "task")
+        if self.collision_price is not None:
+            if not 0 <= self.collision_price <= 10:
+                raise InputError("--collision-price", "must be a number of hits in 0..10")
+            if self.task != "lamps":
+                raise InputError("--collision-price", f"prices the lamp task's collisions; "
+                                 f"{self.task} has its own")
         if self.varies("lamps") and self.task != "lamps":   # layouts of lamps: the lamp task's
             raise InputError("--vary", f"lamps varies the lamp task's arena, not {self.task}'s")
         widths = self.envelope_widths

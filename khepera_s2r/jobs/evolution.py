@@ -114,7 +114,7 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
         champ, validation = evo.select()
     held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
                   s.period_s, evo.executor, evo.workers, vary=s.vary, task=s.task,
-                  envelope=s.envelope)
+                  envelope=s.envelope, collision_price=s.collision_price)
     score = TASKS[s.task].score_name
     champion = {
         "format": "khepera-s2r.champion", "version": __version__, "program": str(champ),

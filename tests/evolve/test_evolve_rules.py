@@ -155,14 +155,16 @@ def test_an_arena_without_room_for_its_lamps_is_bad_input():
 
 # --- champion.json -------------------------------------------------------------------------------
 
-def test_champion_json_fitness_is_its_hits_and_collisions_through_the_formula(tmp_path):
-    s = Settings(population=10, generations=3, steps=300, seed=3)
+@pytest.mark.parametrize("price", [None, 0.1])
+def test_champion_json_fitness_is_its_hits_and_collisions_through_the_formula(tmp_path, price):
+    s = Settings(population=10, generations=3, steps=300, seed=3, collision_price=price)
     run(s, load_arena("paper"), load_detectors(), tmp_path / "r", progress=False)
     champ = json.loads((tmp_path / "r" / "champion.json").read_text())
     assert champ["settings"]["steps"] == s.steps
     assert isinstance(champ["hits"], int) and isinstance(champ["collisions"], int)
     assert champ["fitness"] == pytest.approx(
-        float(fitness(champ["collisions"], champ["hits"], s.steps)), abs=1e-12)
+        float(fitness(champ["collisions"], champ["hits"], s.steps, price)), abs=1e-12)
+    assert champ["settings"]["collision_price"] == price
     # and it is the best fitness of the last generation, as history.csv has it
     last = (tmp_path / "r" / "history.csv").read_text().splitlines()[-1].split(",")
     assert float(last[1]) == pytest.approx(champ["fitness"], abs=1e-9)

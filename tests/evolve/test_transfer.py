@@ -147,6 +147,29 @@ def test_the_cli_default_is_the_transfer_setting_and_none_the_papers():
     assert cli_defaults({"task": "lamps", "seed": 3}) == {"task": "lamps", "seed": 3, **TRANSFER_DEFAULT}
 
 
+@pytest.mark.parametrize("args,problem", [
+    (("--collision-price", "-1"), "--collision-price: must be a number of hits in 0..10"),
+    (("--collision-price", "nan"), "--collision-price: must be a number of hits in 0..10"),
+    (("--collision-price", "0.1", "--task", "avoid"),
+     "--collision-price: prices the lamp task's collisions; avoid has its own")])
+def test_a_bad_collision_price_is_one_line_and_exit_2(cli, tmp_path, args, problem):
+    r = cli("evolve", "--population", 4, "--generations", 1, "--out", tmp_path / "o", *args)
+    assert r.returncode == 2 and problem in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def test_a_checkpoint_whose_collision_price_is_not_a_number_is_one_line(cli, tmp_path):
+    out = tmp_path / "run"
+    assert cli(*EVOLVE, "--out", out, "--generations", 1, "--collision-price", 0.1).returncode == 0
+    data = json.loads((out / "checkpoint.json").read_text())
+    assert data["settings"]["collision_price"] == 0.1
+    data["settings"]["collision_price"] = "0.1"
+    (out / "checkpoint.json").write_text(json.dumps(data))
+    r = cli("evolve", "--resume", out, "--generations", 2)
+    assert r.returncode == 2 and "settings.collision_price" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize("value", ["0", "-1", "inf", "nan"])
 def test_a_bad_evolve_period_is_one_line_and_exit_2(cli, tmp_path, value):
     r = cli(*EVOLVE, "--out", tmp_path / "o", "--period", value)
