@@ -2,7 +2,7 @@
 drives from, the ``khepera-s2r`` command in a subprocess, the ``khepera-sim://`` URL of the fake
 robot without line time, and the checks of a deploy's log (one record per step, full records).
 Also ``run_faulty_deploy``, whose URL is this module's (the faults tests' own ``url`` is the
-command's default fake)."""
+command's default fake), and ``paced_deploy``, through a fake whose line takes its baud's time."""
 
 from __future__ import annotations
 
