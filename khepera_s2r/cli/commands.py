@@ -97,14 +97,22 @@ def cmd_deploy(args) -> None:
 
 def cmd_record(args) -> None:
     from ..jobs import record
+    from ..sim.world import parse_pose
+    pose = parse_pose(args.pose) if args.pose else None
     print(record.text(record.run(args.port, args.baud, args.seconds, args.label, args.motion,
-                                 args.out, overwrite=args.force)))
+                                 args.out, overwrite=args.force, pose=pose)))
 
 
 def cmd_calibrate(args) -> None:
     from ..jobs import calibration
     result = calibration.run(args.recordings, args.out, args.perceptrons)
     _json(result.summary()) if args.json else print(calibration.text(result))
+
+
+def cmd_fit_room(args) -> None:
+    from ..jobs import room
+    result = room.run(args.recordings, args.out, args.arena, args.plot)
+    _json(result.summary()) if args.json else print(room.text(result))
 
 
 def cmd_review(args) -> None:

@@ -7,8 +7,8 @@ import argparse
 import os
 
 from .commands import (cmd_arena, cmd_assess, cmd_bench, cmd_calibrate, cmd_deploy, cmd_evolve,
-                       cmd_fake_robot, cmd_film, cmd_markers, cmd_record, cmd_review, cmd_sense,
-                       cmd_simulate, cmd_track, cmd_train)
+                       cmd_fake_robot, cmd_film, cmd_fit_room, cmd_markers, cmd_record, cmd_review,
+                       cmd_sense, cmd_simulate, cmd_track, cmd_train)
 
 
 class Parser(argparse.ArgumentParser):
@@ -250,6 +250,9 @@ def _hardware_commands(add) -> None:
     sp.add_argument("--seconds", type=float, required=True)
     sp.add_argument("--label", required=True, help="ambient, target-front, target-left, target-right or target-back")
     sp.add_argument("--motion", choices=("still", "spin"), default="still")
+    sp.add_argument("--pose", metavar="X,Y,DEG", help="where you put the robot (metres from the "
+                    "arena's lower-left inner corner, heading CCW from +x): each frame's odometry "
+                    "is then a pose in the arena, which fit-room needs")
     _output(sp, "--out", required=True, metavar="FILE.mcap")
 
 
@@ -262,6 +265,16 @@ def _calibration_commands(add) -> None:
     _output(sp, "--out", required=True, metavar="FILE.json", help="the room's calibration file, "
             "e.g. calibration/ROOM.json (with --force, replaced only by a successful run)")
     sp.add_argument("--json", action="store_true", help="print the refit as JSON")
+
+    sp = add("fit-room", cmd_fit_room, "identify a room's light (ambient, windows, point lights) from "
+             "record logs made with --pose and --motion spin, and write it as an arena file")
+    sp.add_argument("recordings", nargs="+", metavar="RECORDING.mcap", help="logs of 'khepera-s2r "
+                    "record --pose X,Y,DEG --motion spin', the lamps off, best at three places or more")
+    sp.add_argument("--arena", default="paper", help="the arena recorded in: its walls and lamps go "
+                    "into the file (default paper)")
+    _output(sp, "--out", required=True, metavar="ROOM.toml", help="the fitted room's arena file")
+    _output(sp, "--plot", metavar="FILE.png", help="measured against predicted readings by heading")
+    sp.add_argument("--json", action="store_true", help="print the fit as JSON")
 
 
 def _review_commands(add) -> None:

@@ -25,7 +25,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import LinkError, PortLost
-from ..logbook.messages import step_message
+from ..logbook.messages import pose2d, step_message
 from ..logbook.writer import LogWriter
 from ..robot import Frame, Robot, Truth
 from ..tasks import nearest_lamp
@@ -146,18 +146,24 @@ class RealTime(Simulated):
 # ---- what records it ----------------------------------------------------------------------------
 
 class Frames:
-    """A recording: each step's sensor frame with ``label``, no pose followed."""
+    """A recording: each step's sensor frame with ``label`` and the odometry's pose from
+    ``pose`` (where the robot was put), the encoders read each step when ``turning`` (else
+    the robot stands still and the pose stands)."""
 
-    def __init__(self, label: str, log: LogWriter | None = None):
-        self.label, self.log = label, log
+    def __init__(self, label: str, log: LogWriter | None = None, pose=(0.0, 0.0, 0.0),
+                 turning: bool = False):
+        self.label, self.log, self.turning = label, log, turning
+        self.odo = Odometry(pose)
 
     def begin(self, robot: Robot, ep: Episode) -> None:
-        _feed(Odometry((0.0, 0.0, 0.0)), robot, self.log, 0)
+        _feed(self.odo, robot, self.log, 0)
 
     def step(self, robot: Robot, rec, t: int, ep: Episode) -> None:
+        odom = _feed(self.odo, robot, self.log, t) if self.turning else self.odo.pose
         if self.log:
             self.log.write_frame(t, {"proximity": rec.proximity.tolist(),
-                                     "light": rec.light.tolist(), "label": self.label})
+                                     "light": rec.light.tolist(), "label": self.label,
+                                     "odometry": pose2d(odom)})
 
     def end(self, robot: Robot, ep: Episode) -> None:
         ep.truth = ep.start

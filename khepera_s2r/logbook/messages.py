@@ -116,7 +116,8 @@ def frame_transform(t_ns: int, pose: dict, child: str = ROBOT_FRAME) -> dict:
             "rotation": _pose3(0, 0, 0, math.radians(pose["heading_deg"]))["orientation"]}
 
 
-def _pose2d(pose) -> dict | None:
+def pose2d(pose) -> dict | None:
+    """(x_m, y_m, heading_deg) as a log's pose, or None."""
     if pose is None:
         return None
     x, y, h = pose
@@ -130,5 +131,5 @@ def step_message(rec, odometry=None, true_pose=None, link: dict | None = None,
             "detector_output": [round(float(v), 6) for v in rec.outputs],
             "detector_decision": [bool(v) for v in rec.decisions], "action": rec.action,
             "command": {"left": int(rec.left), "right": int(rec.right)},
-            "odometry": _pose2d(odometry), "true_pose": _pose2d(true_pose), "link": link,
+            "odometry": pose2d(odometry), "true_pose": pose2d(true_pose), "link": link,
             "collision": bool(collision), "hit": int(hit), "distance_to_lamp_m": distance_m}

@@ -91,8 +91,11 @@ SCHEMAS: dict[str, dict] = {
     "khepera_s2r.Generation": _obj(
         "khepera_s2r.Generation", generation=_INT, best_fitness=_NUM, mean_fitness=_NUM,
         median_fitness=_NUM, mean_score=_NUM, best_score=_NUM, mean_collisions=_NUM, seconds=_NUM),
+    # label: one of FRAME_LABELS; odometry (from the pose ``record --pose`` names, null where the
+    # encoders did not answer) came later, so older recordings lack it
     "khepera_s2r.Frame": _obj("khepera_s2r.Frame", t_ns=_INT, proximity=_EIGHT_INTS,
-                              light=_EIGHT_INTS, label=_STR),   # one of FRAME_LABELS
+                              light=_EIGHT_INTS, label=_STR, odometry=_POSE2D)
+    | {"required": ["t_ns", "proximity", "light", "label"]},
     "khepera_s2r.Track": _obj("khepera_s2r.Track", t_ns=_INT, frame=_INT, tracked=_BOOL,
                               pose=_POSE2D, quality=_NUM, anchors=_INT,
                               reprojection_px=_null(_NUM), camera_moved=_BOOL),

@@ -18,7 +18,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import InputError
-from .messages import _encode, _plain, _pose2d, _stamp, frame_transform, scene_update
+from .messages import _encode, _plain, pose2d, _stamp, frame_transform, scene_update
 from .schemas import (ARENA, EVENTS, FRAME, GENERATION, LEVELS, LOG_KINDS, METADATA_NAME, SCHEMAS,
                       STEP, STEP_ACTIONS, TF, TOPICS, TRACK, TRACKED_FRAME, required_fields)
 
@@ -143,7 +143,7 @@ class LogWriter:
 
     def write_pose(self, t_ns: int, pose: tuple[float, float, float]) -> None:
         """/tf alone: a pose (x_m, y_m, heading_deg) without a step (the fake robot's truth)."""
-        self._add(TF, t_ns, frame_transform(int(t_ns), _pose2d(pose)))
+        self._add(TF, t_ns, frame_transform(int(t_ns), pose2d(pose)))
 
     def write_event(self, t_ns: int, level: str, text: str, source: str = "khepera-s2r") -> None:
         """A line for Foxglove's log panel; ERROR and FATAL reach the disk at once."""

@@ -7,9 +7,11 @@ counter-clockwise from +x. The format is documented in the README ("Arena files"
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Sequence
 
 from ..errors import InputError
 from ..files import Fields, load_toml
@@ -142,6 +144,39 @@ def load_arena(name_or_path: str | Path) -> Arena:
     if not path.is_file():
         raise InputError(s, f"no such arena file or built-in arena (built-in: {', '.join(builtin_arenas())})")
     return parse_arena(load_toml(path), path)
+
+
+def arena_toml(arena: Arena, comments: Sequence[str] = ()) -> str:
+    """The arena as an arena file (what ``parse_arena`` reads back as the same arena), under
+    ``comments`` (a line each)."""
+    def value(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)   # a JSON string is a TOML basic string
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(float(v))
+
+    def table(name: str, fields: dict) -> list[str]:
+        return ["", f"[[{name}]]"] + [f"{k} = {value(v)}" for k, v in fields.items()]
+
+    out = [f"# {c}" for c in comments]
+    out += [f"name = {value(arena.name)}", f"description = {value(arena.description)}",
+            f"size_m = {value([arena.width_m, arena.height_m])}",
+            f"wall_thickness_m = {value(arena.wall_thickness_m)}"]
+    for b in arena.boxes:
+        out += table("box", vars(b))
+    for c in arena.cylinders:
+        out += table("cylinder", vars(c))
+    for lp in arena.lamps:
+        out += table("lamp", vars(lp))
+    out += ["", "[room]", f"ambient = {value(arena.ambient)}"]
+    for li in arena.lights:
+        keys = (("kind", "x_m", "y_m", "z_m", "intensity") if li.kind == "point"
+                else ("kind", "heading_deg", "elevation_deg", "intensity"))
+        out += table("room.light", {k: getattr(li, k) for k in keys})
+    return "\n".join(out) + "\n"
 
 
 def arena_from_description(d: dict, where: str) -> Arena:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..compiled import jit
+from ..compiled import jit, plain
 from .geometry import Geometry, Solids, segment_crosses, segment_near
 from .pairwise import pairwise_sum
 
@@ -72,6 +72,33 @@ class LightWork(NamedTuple):
     frm: np.ndarray      # (., 3) their rays' ends, in that order
     to: np.ndarray
     counts: np.ndarray   # (2 + L,) int: lines per group (``occlusion_rays``)
+
+
+def light_model(pr, lamps, lights, ambient: float) -> LightModel:
+    """The light sources of an arena for the profile ``pr``: ``lamps`` the lit target lamps
+    (``arena.Lamp``), ``lights`` the room's (``arena.Light``), ``ambient`` its uniform light.
+    A window's horizontal share of its light, intensity x cos(elevation), is what reaches
+    sensors that face sideways in the floor plane."""
+    pts = [li for li in lights if li.kind == "point"]
+    win = [li for li in lights if li.kind == "window"]
+    lamp_xy = np.array([[lp.x_m, lp.y_m] for lp in lamps]).reshape(-1, 2)
+    point_xyz = np.array([[li.x_m, li.y_m, li.z_m - pr.prox_height_m] for li in pts]).reshape(-1, 3)
+    h2 = pr.light_half_distance_m ** 2
+    return LightModel(
+        lamp_xy, point_xyz, point_xyz[:, 2] ** 2, np.radians([li.heading_deg for li in win]),
+        pr.light_cone_half_angle_rad, pr.light_core_radius_m ** 2,
+        np.array([lp.intensity for lp in lamps], float) * h2,
+        np.array([li.intensity for li in pts], float) * h2,
+        np.array([li.intensity * np.cos(np.radians(li.elevation_deg)) for li in win], float),
+        float(ambient), float(pr.light_dark), float(pr.light_bright))
+
+
+def unshaded_values(light: LightModel, sx, sy, sth) -> np.ndarray:
+    """Noise-free light values (N, 8) of sensors at (sx, sy) facing sth, no source hidden (as
+    room lights never are): the same cone and fall-off as a read, the sum in numpy's order."""
+    cosine, d2 = light_cosines(sx, sy, sth, plain(light))
+    e = light.ambient + light_terms(np.arccos(cosine), d2, plain(light)).sum(axis=2)
+    return light.dark - (light.dark - light.bright) * e / (1.0 + e)
 
 
 def light_buffers(n: int, light: LightModel) -> LightWork:

@@ -21,7 +21,8 @@ from .bullet import pb
 from .geometry import Geometry
 from .ir import CULL_MARGIN_ROUND_M, ir_model, ir_rays, ir_rays_buffers, proximity_into
 from .light import (OCCLUSION_RAY_COST, SURE_MARGIN_M, LightModel, LightWork, Occlusion,
-                    light_buffers, light_terms_and_occlusion_rays, light_values, shadow_grid)
+                    light_buffers, light_model, light_terms_and_occlusion_rays, light_values,
+                    shadow_grid)
 
 # Rays per rayTestBatch call. pybullet answers nothing for 16384 or more, and costs about 1.2 us
 # a ray in batches of 2048 or more against 0.75 us in batches of 256-1024 (measured).
@@ -98,17 +99,8 @@ class Sensors:
                 build_bodies(arena, c, rows=rows)
                 self.shadow_clients.append(c)
         self._worlds = [self.client] + self.shadow_clients
-        pts = [li for li in arena.lights if li.kind == "point"]
-        point_xyz = np.array([[li.x_m, li.y_m, li.z_m - pr.prox_height_m] for li in pts]).reshape(-1, 3)
-        win = [li for li in arena.lights if li.kind == "window"]
         self.ir = ir_model(pr, self.geo, n_walls, arena.width_m, arena.height_m)
-        self.light = LightModel(
-            lamp_xy, point_xyz, point_xyz[:, 2] ** 2, np.radians([li.heading_deg for li in win]),
-            pr.light_cone_half_angle_rad, pr.light_core_radius_m**2,
-            np.array([arena.lamps[i].intensity for i in lit]) * pr.light_half_distance_m**2,
-            np.array([li.intensity for li in pts]) * pr.light_half_distance_m**2,
-            np.array([li.intensity * np.cos(np.radians(li.elevation_deg)) for li in win]),
-            float(arena.ambient), float(pr.light_dark), float(pr.light_bright))
+        self.light = light_model(pr, [arena.lamps[i] for i in lit], arena.lights, arena.ambient)
         self.occlusion = Occlusion(
             grid is not None, grid if grid is not None else np.zeros((0, 0, len(lit)), bool),
             cell, np.array([arena.lamps[i].radius_m for i in lit]), arena.width_m, arena.height_m,

@@ -220,6 +220,8 @@ WRITERS = {
     "record --out": ["record", "--port", "khepera-sim://", "--seconds", 1, "--label", "ambient",
                      "--out"],
     "calibrate --out": ["calibrate", "logs/none.mcap", "--out"],
+    "fit-room --out": ["fit-room", "logs/none.mcap", "--out"],
+    "fit-room --plot": ["fit-room", "logs/none.mcap", "--out", "OUT", "--plot"],
     "review --video": ["review", "logs/none.mcap", "--video"],
     "review --repair": ["review", "logs/none.mcap", "--repair"],
     "markers --out": ["markers", "--out"],

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from khepera_s2r.control.episode import Frames, Hold, Simulated, run_episode
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.jobs.calibration import LABELS
 from khepera_s2r.logbook.writer import LogWriter
@@ -43,6 +44,25 @@ def ambient_recording(room, path, frames: int = 300, seed: int = 0, spots=SPOTS)
                 robot.wait(PERIOD_NS / 1e9)
                 t += PERIOD_NS
             robot.close()
+    return str(path)
+
+
+PLACES = ((0.3, 0.3, 0.0), (0.7, 0.5, 90.0), (0.4, 0.75, 180.0))   # where fit-room's spins stand
+
+
+def spin_recording(room, path, pose, seconds: float = 30, seed: int = 0) -> str:
+    """What `record --pose X,Y,DEG --label ambient --motion spin` gives in ``room`` with its
+    lamps off, through the episode loop and its recorder at the simulated robot's own pace: each
+    frame with the odometry's pose from ``pose``."""
+    robot = SimRobot(room.with_lamps(False), pose, seed)
+    meta = {"label": "ambient", "motion": "spin", "seconds": seconds, "period_s": 0.1,
+            "pose": ",".join(f"{v:g}" for v in pose), "simulated": True}
+    try:
+        with LogWriter(path, "record", meta) as log:
+            run_episode(robot, Hold(-SPIN_SPEED, SPIN_SPEED), Simulated(0.1),
+                        Frames("ambient", log, pose, True), seconds=seconds)
+    finally:
+        robot.close()
     return str(path)
 
 

@@ -73,6 +73,28 @@ def test_a_spin_recording_turns_in_place_and_stops(bot, tmp_path):
     assert (spun - 0.05) * rate * (1 - p.rotation_noise) < heading < (spun + 0.05) * rate * (1 + p.rotation_noise)
 
 
+def test_a_spin_recorded_with_its_pose_carries_the_odometry_in_the_arena(bot, tmp_path):
+    """``--pose`` names where the robot was put; each frame's odometry (the encoders read every
+    step) then places it in the arena, as fit-room needs; a still recording's stands."""
+    out = tmp_path / "posed.mcap"
+    r = record_cli(bot.path, out, "--motion", "spin", "--pose", "0.5,0.5,0")
+    assert r.returncode == 0, r.stderr
+    log = read_log(out)
+    odo = [f["odometry"] for f in log.frames]
+    assert log.metadata["pose"] == "0.5,0.5,0" and None not in odo
+    assert all((o["x_m"], o["y_m"]) == pytest.approx((0.5, 0.5), abs=1e-6) for o in odo)
+    turn = np.degrees(np.unwrap(np.radians([o["heading_deg"] for o in odo])))
+    assert abs(turn[0]) < 10 and (np.diff(turn) >= 0).all() and turn[-1] > 45
+    # the odometry's turn and the robot's true one agree within the rotation noise
+    assert turn[-1] == pytest.approx(bot.fake.pose[2], rel=2 * profile().rotation_noise, abs=5)
+    still = tmp_path / "still-posed.mcap"
+    r = record_cli(bot.path, still, "--pose", "0.2,0.3,45")
+    assert r.returncode == 0, r.stderr
+    assert {tuple(f["odometry"].values()) for f in read_log(still).frames} == {(0.2, 0.3, 45.0)}
+    r = record_cli(bot.path, tmp_path / "bad.mcap", "--pose", "0.2,north")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "expected X,Y,DEG" in r.stderr
+
+
 def test_a_still_recording_keeps_the_pose(bot, tmp_path):
     out = tmp_path / "still.mcap"
     r = record_cli(bot.path, out, "--motion", "still", "--label", "target-front")

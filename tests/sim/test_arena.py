@@ -5,12 +5,14 @@ against the PyBullet bodies the rays see."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from khepera_s2r.errors import InputError
-from khepera_s2r.sim.arena import Arena, Box, Cylinder, Lamp, builtin_arenas, load_arena
+from khepera_s2r.sim.arena import (Arena, Box, Cylinder, Lamp, arena_toml, builtin_arenas,
+                                   load_arena)
 from khepera_s2r.sim.geometry import Geometry
 from khepera_s2r.sim.sensors import cast_rays
 from khepera_s2r.sim.world import World
@@ -121,6 +123,20 @@ def test_sense_accepts_an_arena_file(cli, tmp_path):
     assert own["proximity"][2] > 0 and own["proximity"][3] > 0
     assert paper["proximity"] == [0] * 8
     assert len(set(own["light"])) == 1 and own["light"][0] < 500   # uniform ambient only
+
+
+def test_an_arena_written_as_a_file_reads_back_the_same(tmp_path):
+    """``arena_toml`` (what fit-room writes) is the inverse of the arena file's reader: every
+    built-in arena and one with every kind of solid, lamp and room light, under comments."""
+    full = replace(load_arena("desklamp"), boxes=(Box(0.6, 0.45, 0.2, 0.05, 30.0),),
+                   cylinders=(Cylinder(0.3, 0.3, 0.04),),
+                   lamps=(Lamp(0.1, 0.2, 0.5, False, 0.0), Lamp(0.9, 0.8)),
+                   description='a "quoted" \\ one',
+                   lights=load_arena("desklamp").lights + load_arena("window").lights)
+    for arena in [load_arena(name) for name in builtin_arenas()] + [full]:
+        text = arena_toml(arena, ["written by a test", "a second line"])
+        assert text.startswith("# written by a test\n# a second line\n")
+        assert load_arena(write(tmp_path, f"{arena.name}.toml", text)) == arena
 
 
 def test_arena_file_round_trip(tmp_path):
