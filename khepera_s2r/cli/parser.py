@@ -114,6 +114,9 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--samples", type=int, default=2000)
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--epochs", type=int, default=100, help="passes of the delta rule over the data")
+    sp.add_argument("--start", metavar="FILE", help="start from these weights: a perceptron file or "
+                    "a champion.json (the perceptrons it was evolved with), e.g. to retrain them in "
+                    "a room fit-room identified (default: zeros)")
     _output(sp, "--out", help="default calibration/trained-ARENA-seedS.json; "
             "calibration/default.json is what every command uses")
 

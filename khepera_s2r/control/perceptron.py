@@ -150,6 +150,15 @@ class Detectors:
     def load(cls, path: str | Path) -> "Detectors":
         return cls.from_json(load_json(path), str(path))
 
+    @classmethod
+    def carried(cls, path: str | Path) -> "Detectors":
+        """The perceptrons of a perceptron file, or those a champion.json carries (its
+        ``perceptrons``: the ones it was evolved with)."""
+        data = load_json(path)
+        if isinstance(data, dict) and "program" in data and "perceptrons" in data:
+            return cls.from_json(data["perceptrons"], f"{path}: perceptrons")
+        return cls.from_json(data, str(path))
+
 
 def default_path() -> Path:
     from ..paths import CALIBRATION, data_file

@@ -17,6 +17,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -173,27 +174,30 @@ def detection_report(det: "Detectors", x: np.ndarray, t: np.ndarray, dist: np.nd
 
 
 def delta_rule(x: np.ndarray, t: np.ndarray, epochs: int, order: np.random.Generator,
-               rate: float = LEARNING_RATE) -> np.ndarray:
-    """Widrow-Hoff: per frame, in a new random order every epoch, w += rate (t - w.x) x."""
-    w = np.zeros((t.shape[1], x.shape[1]))
+               rate: float = LEARNING_RATE, start: np.ndarray | None = None) -> np.ndarray:
+    """Widrow-Hoff: per frame, in a new random order every epoch, w += rate (t - w.x) x, from
+    the weights ``start`` (else zeros)."""
+    w = np.zeros((t.shape[1], x.shape[1])) if start is None else start.astype(float).copy()
     for _ in range(epochs):
         for i in order.permutation(len(x)):
             w += rate * (t[i] - w @ x[i])[:, None] * x[i]
     return w
 
 
-def train(arena, samples: int, seed: int, epochs: int = 100,
-          held_out: float = 0.2) -> tuple[Detectors, dict]:
-    """Sample labelled frames, train by the delta rule w += 0.1 (t - o) x, targets +-1, fit the
-    thresholds (``fit_thresholds``); returns the detectors and their held-out report
-    (``detection_report``). The file holds nothing that differs between two runs with the same
-    arguments, except its ``provenance`` (when it was made)."""
+def train(arena, samples: int, seed: int, epochs: int = 100, held_out: float = 0.2,
+          start: Detectors | None = None, start_from: str = "") -> tuple[Detectors, dict]:
+    """Sample labelled frames, train by the delta rule w += 0.1 (t - o) x, targets +-1, from
+    zero weights or those of ``start`` (retraining in a new room the perceptrons a champion was
+    evolved with), fit the thresholds (``fit_thresholds``); returns the detectors and their
+    held-out report (``detection_report``). The file holds nothing that differs between two runs
+    with the same arguments, except its ``provenance`` (when it was made)."""
     if samples < 10 or epochs < 1 or not 0 < held_out < 1:
         raise InputError("train-perceptrons", "needs at least 10 samples and 1 epoch")
     frames_seed, order_seed, ambient_seed = np.random.SeedSequence(seed).spawn(3)
     x, t, dist = sample_frames(arena, samples, frames_seed)
     n_train = int(round(samples * (1 - held_out)))
-    w = delta_rule(x[:n_train], t[:n_train], epochs, np.random.default_rng(order_seed))
+    w = delta_rule(x[:n_train], t[:n_train], epochs, np.random.default_rng(order_seed),
+                   start=None if start is None else start.weights)
     if not np.isfinite(w).all() or math.isclose(float(np.abs(w).max()), 0.0):
         raise InputError("train-perceptrons", "the delta rule diverged or learnt nothing")
     thresholds = fit_thresholds(Detectors(w, np.zeros(8)).outputs(x[:n_train]), t[:n_train])
@@ -215,6 +219,8 @@ def train(arena, samples: int, seed: int, epochs: int = 100,
         "provenance": {"created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                        "numpy": np.__version__},
     }
+    if start is not None:   # absent otherwise, so that the committed files read as they were
+        meta["training"]["start"] = start_from or "given"
     det = Detectors(w, thresholds, meta)
     meta["reference"] = ambient_reference(det, arena, ambient_seed)
     meta["calibration"] = None
@@ -270,10 +276,14 @@ class Trained:
 
 
 def run(arena_name: str = "paper", samples: int = 2000, seed: int = 0, epochs: int = 100,
-        out=None, overwrite: bool = False) -> Trained:
-    path = claim(out or f"calibration/trained-{arena_name}-seed{seed}.json", overwrite)
+        out=None, overwrite: bool = False, start=None) -> Trained:
+    """Train in the arena (a built-in name or an arena file, e.g. one ``fit-room`` wrote), from
+    the weights of ``start`` (a perceptron file or a champion.json) if given."""
+    stem = Path(arena_name).stem
+    path = claim(out or f"calibration/trained-{stem}-seed{seed}.json", overwrite)
     arena = load_arena(arena_name)
-    det, report = train(arena, samples, seed, epochs)
+    first = None if start is None else Detectors.carried(start)
+    det, report = train(arena, samples, seed, epochs, start=first, start_from=str(start or ""))
     det.meta["training"]["arena_source"] = str(arena_name)
     det.save(path)
     return Trained(arena.name, samples, seed, report, str(path))

@@ -10,7 +10,7 @@ import pytest
 from kernel_inputs import RNG
 from khepera_s2r.control.perceptron import Detectors, default_path, inputs, load_detectors
 from khepera_s2r.jobs.train import delta_rule, detection_report, fit_thresholds, labels, train
-from khepera_s2r.sim.arena import load_arena
+from khepera_s2r.sim.arena import arena_toml, load_arena
 from khepera_s2r.sim.world import World
 
 PAPER = load_arena("paper")   # lamps at (0.15, 0.85) and (0.85, 0.15)
@@ -162,6 +162,32 @@ def test_the_committed_default_is_rebuilt_bit_for_bit_but_its_provenance(cli, tm
     else:
         assert np.abs(np.array(a["weights"]) - np.array(b["weights"])).max() < 4e-4
         assert np.abs(np.array(a["thresholds"]) - np.array(b["thresholds"])).max() < 1e-5
+
+
+def test_training_can_start_from_the_perceptrons_a_champion_carries(cli, tmp_path):
+    """--start: the delta rule from a perceptron file's weights or a champion.json's (a room's
+    retraining, e.g. in a fitted room's arena file); a file of neither is one line."""
+    start = Detectors.load(default_path())
+    det, _ = train(PAPER, 80, 2, epochs=1, start=start, start_from="x.json")
+    zero, _ = train(PAPER, 80, 2, epochs=1)
+    assert det.meta["training"]["start"] == "x.json" and "start" not in zero.meta["training"]
+    # one epoch from the trained weights stays near them; from zeros it is far from both
+    assert np.abs(det.weights - start.weights).max() < np.abs(zero.weights - start.weights).max()
+    champion = tmp_path / "champion.json"
+    champion.write_text(json.dumps({"program": "MF", "perceptrons": start.to_json()}))
+    room = tmp_path / "room.toml"
+    room.write_text(arena_toml(load_arena("window"), ["a fitted room"]))
+    out = tmp_path / "p.json"
+    r = cli("train-perceptrons", "--arena", room, "--start", champion, "--samples", 100,
+            "--epochs", 2, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["training"]["start"] == str(champion)
+    assert "in arena window" in r.stdout
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"program": "MF", "perceptrons": {"format": "other"}}))
+    r = cli("train-perceptrons", "--start", bad, "--samples", 100, "--out", tmp_path / "q.json")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert f"{bad}: perceptrons" in r.stderr and not (tmp_path / "q.json").exists()
 
 
 @pytest.mark.parametrize("samples", [5, 0])

@@ -7,9 +7,12 @@ it did not fit on at the level of the sensors' own noise."""
 
 from __future__ import annotations
 
+import json
+import re
 import subprocess
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from processes import reaped
 from simulated_recordings import PLACES, spin_recording
 from khepera_s2r.jobs import room as fit_room
 from khepera_s2r.logbook.writer import LogWriter
+from khepera_s2r.paths import ROOT
 from khepera_s2r.robot import profile
 from khepera_s2r.sim.arena import Light, load_arena
 from khepera_s2r.sim.light import light_model, unshaded_values
@@ -204,3 +208,89 @@ def test_through_the_fake_robot_in_real_time_the_rooms_come_back_as_the_page_say
             assert abs(fitted.lights[0].heading_deg - heading) < 2.5
             assert fitted.lights[0].intensity == pytest.approx(intensity, rel=0.02)
             assert fitted.ambient == pytest.approx(BUILT_IN["window"]["ambient"], abs=0.01)
+
+
+# ---- the routes back to the dark arena's hits (docs/fit-room.md's table) ---------------------------
+
+ROOMS = ("paper", "office", "window", "desklamp", "lab")
+ROUTES = ("uncalibrated", "thresholds", "retrained")
+PAGE = ROOT / "docs" / "fit-room.md"
+# run to run, the recordings through the fake robot differ a little (real time), and so do the
+# fitted rooms, thresholds and retrained perceptrons: the page's figures within these
+HITS_TOL, COLLISIONS_TOL = 1.0, 1.5
+
+
+def routes(champions: dict[str, Path], work: Path) -> dict:
+    """Each room recorded through the fake robot in real time (three 30-s spins, lamps off, all
+    rooms at once), then per route the champions' mean hits and collisions over 20 held-out
+    lives in the room itself: uncalibrated, `calibrate` on the recordings, and the perceptrons
+    retrained (`train-perceptrons --start`, from the default champion's) in the room
+    `fit-room` identified from the same recordings."""
+    procs = []
+    for room in ROOMS:
+        (work / room).mkdir()
+        for i, pose in enumerate(PLACES):
+            place = ",".join(f"{v:g}" for v in pose)
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "khepera_s2r.cli", "record", "--port",
+                 f"khepera-sim://?arena={room}&lamps=off&pose={place}&seed={i + 1}", "--pose",
+                 place, "--label", "ambient", "--motion", "spin", "--seconds", "30", "--out",
+                 str(work / room / f"{place}.mcap")],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for proc in procs:
+        with reaped(proc):
+            _, err = proc.communicate(timeout=180)
+        assert proc.returncode == 0, err
+
+    def khepera(*args):
+        r = subprocess.run([sys.executable, "-m", "khepera_s2r.cli", *map(str, args)],
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        return r.stdout
+
+    table = {}
+    names, programs = list(champions), [champions[n] / "champion.json" for n in champions]
+    for room in ROOMS:
+        d = work / room
+        spins = sorted(d.glob("*.mcap"))
+        khepera("calibrate", *spins, "--out", d / "thresholds.json")
+        khepera("fit-room", *spins, "--out", d / "room.toml")
+        khepera("train-perceptrons", "--arena", d / "room.toml", "--start", programs[0],
+                "--out", d / "retrained.json")
+        for route, extra in zip(ROUTES, ([], ["--calibration", d / "thresholds.json"],
+                                         ["--perceptrons", d / "retrained.json"])):
+            rows = json.loads(khepera("assess", *programs, "--arena", room, "--random", 0,
+                                      "--trials", 20, "--json", *extra))["rows"]
+            for name, row in zip(names, rows):
+                table.setdefault((room, name), {})[route] = (row["mean_hits"],
+                                                             row["mean_collisions"])
+    return table
+
+
+def page_routes() -> dict:
+    """docs/fit-room.md's routes table: (room, champion) -> route -> (hits, collisions)."""
+    out = {}
+    for line in PAGE.read_text().splitlines():
+        m = re.match(r"\| `(\w+)` \| (default|lamp-varied) \|(.*)\|$", line)
+        if m:
+            cells = [re.findall(r"([\d.]+) / ([\d.]+)", c)[0] for c in m[3].split("|")]
+            out[(m[1], m[2])] = {r: (float(h), float(c)) for r, (h, c) in zip(ROUTES, cells)}
+    return out
+
+
+def test_the_pages_routes_table_is_complete():
+    table = page_routes()
+    assert sorted(table) == sorted((room, c) for room in ROOMS for c in ("default", "lamp-varied"))
+
+
+@pytest.mark.slow
+def test_the_routes_back_to_the_dark_arenas_hits_are_the_pages(default_run, lamps_run, tmp_path):
+    """Prints the table (-s) and holds the page's within HITS_TOL and COLLISIONS_TOL."""
+    got = routes({"default": default_run, "lamp-varied": lamps_run}, tmp_path)
+    for (room, champion), row in sorted(got.items()):
+        print(f"| `{room}` | {champion} | " + " | ".join(
+            f"{h:.2f} / {c:.2f}" for h, c in (row[r] for r in ROUTES)) + " |")
+    for key, row in page_routes().items():
+        for route in ROUTES:
+            (h, c), (ph, pc) = got[key][route], row[route]
+            assert abs(h - ph) <= HITS_TOL and abs(c - pc) <= COLLISIONS_TOL, (key, route, h, c)
