@@ -39,7 +39,7 @@ def cmd_bench(args) -> None:
 def cmd_train(args) -> None:
     from ..jobs import train
     print(train.text(train.run(args.arena, args.samples, args.seed, args.epochs, args.out,
-                               args.force, args.start)))
+                               args.force, args.start, args.seeds, args.choose_by)))
 
 
 def cmd_simulate(args) -> None:

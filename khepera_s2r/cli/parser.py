@@ -117,6 +117,10 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--start", metavar="FILE", help="start from these weights: a perceptron file or "
                     "a champion.json (the perceptrons it was evolved with), e.g. to retrain them in "
                     "a room fit-room identified (default: zeros)")
+    sp.add_argument("--seeds", type=int, default=1, metavar="K", help="with --choose-by: train "
+                    "with seeds SEED..SEED+K-1 and keep the best for that program")
+    sp.add_argument("--choose-by", metavar="PROGRAM", help="a .sexp or champion.json: keep the "
+                    "training under which it finds the most lamps in the arena (20 lives)")
     _output(sp, "--out", help="default calibration/trained-ARENA-seedS.json; "
             "calibration/default.json is what every command uses")
 

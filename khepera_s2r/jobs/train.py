@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from ..control.perceptron import SECTORS, Detectors, inputs
-from ..control.program import CONDITIONS
+from ..control.program import CONDITIONS, Program
 from ..errors import InputError
+from ..evolve.assess import assessment
 from ..files import claim
 from ..robot import profile
 from ..sim.arena import load_arena
@@ -31,6 +32,9 @@ from ..sim.sensors import cast_rays
 from ..sim.world import World
 from ..tasks import LampTask
 
+# train-perceptrons --choose-by: the lives the choice is made on, those `assess --seed 1` lives (a
+# program judged with `assess`'s default seed 0 afterwards meets other lives)
+CHOICE_TRIALS, CHOICE_SEED = 20, 1
 OBSTACLE_RANGE_M = 0.03
 TARGET_RANGE_M = 0.4
 LEARNING_RATE = 0.1
@@ -270,25 +274,52 @@ def report_text(report: dict) -> str:
 class Trained:
     arena: str
     samples: int
-    seed: int
+    seed: int                    # the one kept
     report: dict
     out: str
+    choice: dict | None = None   # seed -> the chosen-by program's mean hits
+
+
+def choose(program, det: Detectors, arena) -> float:
+    """The program's mean hits with these detectors over the choice's lives in the arena."""
+    rows = assessment([program], ["chosen by"], det, arena, 2000, CHOICE_SEED, CHOICE_TRIALS, 0)
+    return rows["rows"][0]["mean_hits"]
 
 
 def run(arena_name: str = "paper", samples: int = 2000, seed: int = 0, epochs: int = 100,
-        out=None, overwrite: bool = False, start=None) -> Trained:
+        out=None, overwrite: bool = False, start=None, seeds: int = 1,
+        choose_by=None) -> Trained:
     """Train in the arena (a built-in name or an arena file, e.g. one ``fit-room`` wrote), from
-    the weights of ``start`` (a perceptron file or a champion.json) if given."""
+    the weights of ``start`` (a perceptron file or a champion.json) if given. With ``seeds`` K
+    and ``choose_by`` (a program or champion.json), train with seeds seed..seed+K-1 and keep
+    the detectors under which that program finds the most lamps in the arena (``choose``; the
+    first on ties): a champion leans on its detectors' quirks, so retrained ones can fail it."""
+    if seeds < 1 or (seeds > 1) != (choose_by is not None):
+        raise InputError("--seeds", "takes a number of seeds above 1 together with --choose-by")
     stem = Path(arena_name).stem
     path = claim(out or f"calibration/trained-{stem}-seed{seed}.json", overwrite)
     arena = load_arena(arena_name)
+    program = Program.load(choose_by) if choose_by is not None else None
     first = None if start is None else Detectors.carried(start)
-    det, report = train(arena, samples, seed, epochs, start=first, start_from=str(start or ""))
+    tried = []
+    for s in range(seed, seed + seeds):
+        det, report = train(arena, samples, s, epochs, start=first, start_from=str(start or ""))
+        tried.append((choose(program, det, arena) if program else 0.0, s, det, report))
+    hits, chosen, det, report = max(tried, key=lambda t: (t[0], -t[1]))
+    if program:
+        det.meta["training"]["chosen"] = {
+            "by": str(choose_by), "lives": CHOICE_TRIALS, "assess_seed": CHOICE_SEED,
+            "mean_hits": {str(s): h for h, s, _, _ in tried}, "seed": chosen}
     det.meta["training"]["arena_source"] = str(arena_name)
     det.save(path)
-    return Trained(arena.name, samples, seed, report, str(path))
+    return Trained(arena.name, samples, chosen, report, str(path),
+                   {s: h for h, s, _, _ in tried} if program else None)
 
 
 def text(t: Trained) -> str:
-    return (f"trained 8 detectors on {t.samples} frames in arena {t.arena} (seed {t.seed})\n"
-            f"{report_text(t.report)}\nwrote {t.out}")
+    lines = [f"trained 8 detectors on {t.samples} frames in arena {t.arena} (seed {t.seed})"]
+    if t.choice:
+        lines.append(f"chosen of {len(t.choice)} seeds by the program's mean hits over "
+                     f"{CHOICE_TRIALS} lives: " + ", ".join(f"seed {s} {h:.2f}"
+                                                            for s, h in t.choice.items()))
+    return "\n".join(lines + [report_text(t.report), f"wrote {t.out}"])

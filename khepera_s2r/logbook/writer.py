@@ -18,7 +18,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import InputError
-from .messages import _encode, _plain, pose2d, _stamp, frame_transform, scene_update
+from .messages import _encode, _plain, _stamp, frame_transform, pose2d, scene_update
 from .schemas import (ARENA, EVENTS, FRAME, GENERATION, LEVELS, LOG_KINDS, METADATA_NAME, SCHEMAS,
                       STEP, STEP_ACTIONS, TF, TOPICS, TRACK, TRACKED_FRAME, required_fields)
 

@@ -9,7 +9,10 @@ import pytest
 
 from kernel_inputs import RNG
 from khepera_s2r.control.perceptron import Detectors, default_path, inputs, load_detectors
+from khepera_s2r.control.program import Program
+from khepera_s2r.jobs import train as train_job
 from khepera_s2r.jobs.train import delta_rule, detection_report, fit_thresholds, labels, train
+from khepera_s2r.paths import ROOT
 from khepera_s2r.sim.arena import arena_toml, load_arena
 from khepera_s2r.sim.world import World
 
@@ -188,6 +191,28 @@ def test_training_can_start_from_the_perceptrons_a_champion_carries(cli, tmp_pat
     r = cli("train-perceptrons", "--start", bad, "--samples", 100, "--out", tmp_path / "q.json")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert f"{bad}: perceptrons" in r.stderr and not (tmp_path / "q.json").exists()
+
+
+def test_training_can_keep_the_seed_a_program_does_best_with(cli, tmp_path):
+    """--seeds K --choose-by PROGRAM: K trainings, the one kept under which the program finds
+    the most lamps over the choice's 20 lives in the arena (the first seed on ties), with every
+    seed's score in the file; --seeds without --choose-by (or the reverse) is one line."""
+    out = tmp_path / "p.json"
+    seeker = ROOT / "khepera_s2r" / "control" / "programs" / "light_shuttle.sexp"
+    r = cli("train-perceptrons", "--samples", 200, "--epochs", 3, "--seed", 5, "--seeds", 3,
+            "--choose-by", seeker, "--out", out, timeout=300)
+    assert r.returncode == 0, r.stderr
+    chosen = json.loads(out.read_text())["training"]["chosen"]
+    hits = {int(s): h for s, h in chosen["mean_hits"].items()}
+    assert sorted(hits) == [5, 6, 7] and chosen["lives"] == 20 and chosen["assess_seed"] == 1
+    best = max(hits.values())
+    assert chosen["seed"] == min(s for s, h in hits.items() if h == best)
+    assert f"(seed {chosen['seed']})" in r.stdout.splitlines()[0]
+    assert train_job.choose(Program.load(seeker), Detectors.load(out), PAPER) == best
+    for args in (["--seeds", 3], ["--choose-by", seeker], ["--seeds", 0, "--choose-by", seeker]):
+        r = cli("train-perceptrons", "--samples", 50, *args, "--out", tmp_path / "q.json")
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--seeds" in r.stderr
+        assert not (tmp_path / "q.json").exists()
 
 
 @pytest.mark.parametrize("samples", [5, 0])

@@ -216,16 +216,19 @@ ROOMS = ("paper", "office", "window", "desklamp", "lab")
 ROUTES = ("uncalibrated", "thresholds", "retrained")
 PAGE = ROOT / "docs" / "fit-room.md"
 # run to run, the recordings through the fake robot differ a little (real time), and so do the
-# fitted rooms, thresholds and retrained perceptrons: the page's figures within these
-HITS_TOL, COLLISIONS_TOL = 1.0, 1.5
+# fitted rooms, thresholds and the seed chosen: the page's figures within these (two runs moved
+# a cell by up to 1.35 hits and 1.6 collisions)
+HITS_TOL, COLLISIONS_TOL = 2.0, 2.5
+SEEDS = 4   # the retraining's seeds, of which the champion's best in the fitted room is kept
 
 
 def routes(champions: dict[str, Path], work: Path) -> dict:
     """Each room recorded through the fake robot in real time (three 30-s spins, lamps off, all
     rooms at once), then per route the champions' mean hits and collisions over 20 held-out
     lives in the room itself: uncalibrated, `calibrate` on the recordings, and the perceptrons
-    retrained (`train-perceptrons --start`, from the default champion's) in the room
-    `fit-room` identified from the same recordings."""
+    retrained in the room `fit-room` identified from the same recordings (`train-perceptrons
+    --start CHAMPION --seeds 4 --choose-by CHAMPION`: the champion's own perceptrons, trained
+    with four seeds, the one it does best with in the fitted room kept)."""
     procs = []
     for room in ROOMS:
         (work / room).mkdir()
@@ -248,22 +251,25 @@ def routes(champions: dict[str, Path], work: Path) -> dict:
         assert r.returncode == 0, r.stderr
         return r.stdout
 
+    def scored(program, room, *extra):
+        row = json.loads(khepera("assess", program, "--arena", room, "--random", 0, "--trials",
+                                 20, "--json", *extra))["rows"][0]
+        return row["mean_hits"], row["mean_collisions"]
+
     table = {}
-    names, programs = list(champions), [champions[n] / "champion.json" for n in champions]
     for room in ROOMS:
         d = work / room
         spins = sorted(d.glob("*.mcap"))
         khepera("calibrate", *spins, "--out", d / "thresholds.json")
         khepera("fit-room", *spins, "--out", d / "room.toml")
-        khepera("train-perceptrons", "--arena", d / "room.toml", "--start", programs[0],
-                "--out", d / "retrained.json")
-        for route, extra in zip(ROUTES, ([], ["--calibration", d / "thresholds.json"],
-                                         ["--perceptrons", d / "retrained.json"])):
-            rows = json.loads(khepera("assess", *programs, "--arena", room, "--random", 0,
-                                      "--trials", 20, "--json", *extra))["rows"]
-            for name, row in zip(names, rows):
-                table.setdefault((room, name), {})[route] = (row["mean_hits"],
-                                                             row["mean_collisions"])
+        for name, run in champions.items():
+            program, retrained = run / "champion.json", d / f"retrained-{name}.json"
+            khepera("train-perceptrons", "--arena", d / "room.toml", "--start", program,
+                    "--seeds", SEEDS, "--choose-by", program, "--out", retrained)
+            table[room, name] = {
+                "uncalibrated": scored(program, room),
+                "thresholds": scored(program, room, "--calibration", d / "thresholds.json"),
+                "retrained": scored(program, room, "--perceptrons", retrained)}
     return table
 
 
@@ -294,3 +300,20 @@ def test_the_routes_back_to_the_dark_arenas_hits_are_the_pages(default_run, lamp
         for route in ROUTES:
             (h, c), (ph, pc) = got[key][route], row[route]
             assert abs(h - ph) <= HITS_TOL and abs(c - pc) <= COLLISIONS_TOL, (key, route, h, c)
+
+
+@pytest.mark.slow
+def test_one_retraining_is_a_lottery_for_a_champion(default_run, tmp_path, cli):
+    """docs/fit-room.md: the default champion with its perceptrons retrained in the dark paper
+    itself, from their own weights, by training seed: 7.30, 1.00 and 10.30 hits."""
+    program = default_run / "champion.json"
+    got = []
+    for seed in (0, 1, 2):
+        out = tmp_path / f"p{seed}.json"
+        r = cli("train-perceptrons", "--arena", "paper", "--start", program, "--seed", seed,
+                "--out", out, timeout=300)
+        assert r.returncode == 0, r.stderr
+        r = cli("assess", program, "--arena", "paper", "--random", 0, "--perceptrons", out,
+                "--json", timeout=300)
+        got.append(json.loads(r.stdout)["rows"][0]["mean_hits"])
+    assert got == [7.30, 1.00, 10.30]
