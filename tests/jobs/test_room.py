@@ -216,9 +216,10 @@ ROOMS = ("paper", "office", "window", "desklamp", "lab")
 ROUTES = ("uncalibrated", "thresholds", "retrained")
 PAGE = ROOT / "docs" / "fit-room.md"
 # run to run, the recordings through the fake robot differ a little (real time), and so do the
-# fitted rooms, thresholds and the seed chosen: the page's figures within these (two runs moved
-# a cell by up to 1.35 hits and 1.6 collisions)
-HITS_TOL, COLLISIONS_TOL = 2.0, 2.5
+# fitted rooms, thresholds and the seed chosen: the page's figures within these (three runs moved
+# a cell by up to 1.85 hits; collisions by up to 0.7, but for the retrained route, where seeds a
+# champion finds as many lamps with can differ in collisions: 0.00 to 6.15 in one cell)
+HITS_TOL, COLLISIONS_TOL, RETRAINED_COLLISIONS_TOL = 2.5, 2.5, 6.5
 SEEDS = 4   # the retraining's seeds, of which the champion's best in the fitted room is kept
 
 
@@ -291,7 +292,8 @@ def test_the_pages_routes_table_is_complete():
 
 @pytest.mark.slow
 def test_the_routes_back_to_the_dark_arenas_hits_are_the_pages(default_run, lamps_run, tmp_path):
-    """Prints the table (-s) and holds the page's within HITS_TOL and COLLISIONS_TOL."""
+    """Prints the table (-s) and holds the page's within HITS_TOL and COLLISIONS_TOL (the
+    retrained route's collisions within RETRAINED_COLLISIONS_TOL)."""
     got = routes({"default": default_run, "lamp-varied": lamps_run}, tmp_path)
     for (room, champion), row in sorted(got.items()):
         print(f"| `{room}` | {champion} | " + " | ".join(
@@ -299,7 +301,8 @@ def test_the_routes_back_to_the_dark_arenas_hits_are_the_pages(default_run, lamp
     for key, row in page_routes().items():
         for route in ROUTES:
             (h, c), (ph, pc) = got[key][route], row[route]
-            assert abs(h - ph) <= HITS_TOL and abs(c - pc) <= COLLISIONS_TOL, (key, route, h, c)
+            tol = RETRAINED_COLLISIONS_TOL if route == "retrained" else COLLISIONS_TOL
+            assert abs(h - ph) <= HITS_TOL and abs(c - pc) <= tol, (key, route, h, c)
 
 
 @pytest.mark.slow
