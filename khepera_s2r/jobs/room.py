@@ -67,12 +67,10 @@ def read_spin(path: str | Path) -> Spin:
     if "pose" not in log.metadata:
         raise InputError(path, "recorded without --pose: fit-room needs where the robot stood "
                                "(record again with --pose X,Y,DEG)")
-    amb = [f for f in log.frames if f["label"] == "ambient"]
-    lost = [i for i, f in enumerate(amb) if f.get("odometry") is None]
-    if len(amb) - len(lost) < 3 * BLOCK:
-        raise InputError(path, f"{len(amb) - len(lost)} ambient frames with a pose; fit-room "
-                               f"needs at least {3 * BLOCK} (record the lamps off for longer)")
-    amb = [f for f in amb if f.get("odometry") is not None]
+    amb = [f for f in log.frames if f["label"] == "ambient" and f.get("odometry") is not None]
+    if len(amb) < 3 * BLOCK:
+        raise InputError(path, f"{len(amb)} ambient frames with a pose; fit-room needs at least "
+                               f"{3 * BLOCK} (record the lamps off for longer)")
     top = profile().light_max
     light = np.array([f["light"] for f in amb], float)
     if not ((light >= 0) & (light <= top)).all():
