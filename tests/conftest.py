@@ -106,6 +106,13 @@ def paper_run(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def coevolve_run(tmp_path_factory) -> Path:
+    """``khepera-s2r evolve --vary none --function-set coevolve``: the paper's run, seed 0, each
+    individual with perceptrons of its own."""
+    return _evolved(tmp_path_factory, "coevolve-seed0", "--vary", "none", "--function-set", "coevolve")
+
+
+@pytest.fixture(scope="session")
 def lamps_run(tmp_path_factory) -> Path:
     """``khepera-s2r evolve --vary lamps --seed 0``."""
     return _evolved(tmp_path_factory, "evolve-lamps-seed0", "--vary", "lamps", "--seed", "0")

@@ -132,7 +132,8 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--pose", help="X,Y,DEG start pose instead of a random one")
     sp.add_argument("--period", type=float, default=0.1, help="control period in seconds")
     sp.add_argument("--mode", choices=("kinematic", "dynamic"), default="kinematic")
-    sp.add_argument("--perceptrons", help="perceptron file (default calibration/default.json)")
+    sp.add_argument("--perceptrons", help="perceptron file (default: the ones a champion.json "
+                    "carries, else calibration/default.json)")
     sp.add_argument("--calibration", help="a room calibration file (refit thresholds)")
     _output(sp, "--log", help="write the life to this MCAP file")
     sp.add_argument("--json", action="store_true")
@@ -149,7 +150,8 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--seed", type=int, help="default 0")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local worker processes")
     sp.add_argument("--arena", help="default paper")
-    sp.add_argument("--perceptrons", help="perceptron file (default calibration/default.json)")
+    sp.add_argument("--perceptrons", help="perceptron file, or a champion.json (its perceptrons; "
+                    "default calibration/default.json)")
     sp.add_argument("--out", help="results folder (default runs/evolve-seedS), new or empty")
     sp.add_argument("--resume", metavar="DIR", help="continue the evolution in DIR with its "
                     "checkpoint's settings")
@@ -175,6 +177,10 @@ def _evolution_commands(add) -> None:
     sp.add_argument("--period", type=float, dest="period_s", metavar="S",
                     help="control period of every life in seconds (default 0.1; the period a "
                     "slow link will run, e.g. 0.15 at 9600 baud)")
+    sp.add_argument("--function-set", choices=("fixed", "coevolve"),
+                    help="fixed (default): every program uses the trained perceptrons; coevolve: "
+                    "each individual carries its own eight, from the trained ones, varied with its "
+                    "program, and champion.json carries the champion's")
     _live_option(sp, "each generation, then the champion's replay")
 
     sp = add("assess", cmd_assess, "compare programs on held-out trials against random programs")
@@ -201,7 +207,8 @@ def _evolution_commands(add) -> None:
     _output(sp, "--plots", kind="folder", metavar="DIR",
             help="write distance.png (the paper's Figure 8) into DIR")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    sp.add_argument("--perceptrons")
+    sp.add_argument("--perceptrons", help="perceptron file for every program (default: each "
+                    "champion.json's own, else calibration/default.json, which random programs have)")
     sp.add_argument("--calibration")
     sp.add_argument("--json", action="store_true")
     _task_option(sp)
@@ -239,7 +246,8 @@ def _hardware_commands(add) -> None:
     sp.add_argument("program", help="a .sexp program or a champion.json")
     sp.add_argument("--port", required=True, help="serial port or pyserial URL (/dev/ttyUSB0, /dev/pts/N, khepera-sim://...)")
     sp.add_argument("--baud", type=int, help="default from hardware/khepera.toml")
-    sp.add_argument("--perceptrons")
+    sp.add_argument("--perceptrons", help="perceptron file (default: the ones a champion.json "
+                    "carries, else calibration/default.json)")
     sp.add_argument("--calibration", help="a room calibration file (refit thresholds)")
     sp.add_argument("--seconds", type=float, default=60.0, help="seconds to run (default 60); Ctrl-C or SIGTERM stops it sooner")
     sp.add_argument("--period", type=float, default=0.1, help="control period in seconds; "
@@ -268,7 +276,8 @@ def _calibration_commands(add) -> None:
     sp = add("calibrate", cmd_calibrate, "refit the perceptron thresholds for a room from record logs "
              "(ambient light, lamp off; optionally lamp on at a labelled bearing)")
     sp.add_argument("recordings", nargs="+", metavar="RECORDING.mcap", help="logs of 'khepera-s2r record'")
-    sp.add_argument("--perceptrons", help="perceptron file to refit (default calibration/default.json)")
+    sp.add_argument("--perceptrons", help="perceptron file to refit, or a champion.json (the "
+                    "perceptrons it carries; default calibration/default.json)")
     _output(sp, "--out", required=True, metavar="FILE.json", help="the room's calibration file, "
             "e.g. calibration/ROOM.json (with --force, replaced only by a successful run)")
     sp.add_argument("--json", action="store_true", help="print the refit as JSON")

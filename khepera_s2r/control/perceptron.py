@@ -71,6 +71,20 @@ def _masks(proximity, light, scale, weights, thresholds, out):
         out[k] = mask
 
 
+@jit
+def _masks_each(proximity, light, scale, weights, thresholds, out):
+    """``_masks`` with robot k's own weights[k] (8, 16) and thresholds[k]: the same sums."""
+    x = np.empty(16)
+    for k in range(proximity.shape[0]):
+        for i in range(8):
+            x[i], x[8 + i] = proximity[k, i] / scale[i], light[k, i] / scale[8 + i]
+        mask = 0
+        for j in range(8):
+            if _dot(x, weights[k], j) > thresholds[k, j]:
+                mask |= 1 << j
+        out[k] = mask
+
+
 @dataclass(frozen=True)
 class Detectors:
     weights: np.ndarray        # (8, 16)
@@ -99,6 +113,17 @@ class Detectors:
         out = np.empty(len(proximity), np.uint8)
         _masks(proximity, light, _scale(), self.weights, self.thresholds, out)
         return out
+
+    # a batch's detectors: one set shared by every robot (``PerRobot``: a set each)
+    def take(self, robots) -> "Detectors":
+        return self
+
+    def tile(self, k: int) -> "Detectors":
+        return self
+
+    def key(self) -> tuple[bytes, bytes]:
+        """What decides: two sets with the same key decide every frame alike."""
+        return self.weights.tobytes(), self.thresholds.tobytes()
 
     def silenced(self, kind: str) -> "Detectors":
         """These detectors with the target (ITx) or obstacle (IOx) ones never firing: the
@@ -154,10 +179,41 @@ class Detectors:
     def carried(cls, path: str | Path) -> "Detectors":
         """The perceptrons of a perceptron file, or those a champion.json carries (its
         ``perceptrons``: the ones it was evolved with)."""
-        data = load_json(path)
-        if isinstance(data, dict) and "program" in data and "perceptrons" in data:
-            return cls.from_json(data["perceptrons"], f"{path}: perceptrons")
-        return cls.from_json(data, str(path))
+        return carried_by(path) or cls.load(path)
+
+
+@dataclass(frozen=True)
+class PerRobot:
+    """A set of detectors per robot of a batch (a co-evolved population's, or programs that
+    each carry their own), deciding exactly as each set alone would; ``of`` gives back the one
+    set when all are the same, and the batch keeps the shared hot path."""
+
+    sets: tuple[Detectors, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "weights", np.stack([d.weights for d in self.sets]))
+        object.__setattr__(self, "thresholds", np.stack([d.thresholds for d in self.sets]))
+
+    @staticmethod
+    def of(sets) -> "Detectors | PerRobot":
+        sets = tuple(sets)
+        if all(d is sets[0] or d.key() == sets[0].key() for d in sets):
+            return sets[0]
+        return PerRobot(sets)
+
+    def masks(self, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
+        out = np.empty(len(proximity), np.uint8)
+        _masks_each(proximity, light, _scale(), self.weights, self.thresholds, out)
+        return out
+
+    def take(self, robots) -> "Detectors | PerRobot":
+        return PerRobot.of(self.sets[i] for i in robots)
+
+    def tile(self, k: int) -> "PerRobot":
+        return PerRobot(self.sets * k)
+
+    def silenced(self, kind: str) -> "PerRobot":
+        return PerRobot(tuple(d.silenced(kind) for d in self.sets))
 
 
 def default_path() -> Path:
@@ -176,4 +232,41 @@ def load_detectors(perceptrons: str | Path | None = None,
     if perceptrons is not None and not np.allclose(cal.weights, det.weights):
         raise InputError(calibration, "its weights differ from --perceptrons: it was calibrated "
                          "for other perceptrons")
+    return cal
+
+
+def carried_by(path: str | Path) -> Detectors | None:
+    """The perceptrons a champion.json carries; None for any other file."""
+    if not str(path).lower().endswith(".json"):
+        return None
+    data = load_json(path)
+    if isinstance(data, dict) and "program" in data and "perceptrons" in data:
+        return Detectors.from_json(data["perceptrons"], f"{path}: perceptrons")
+    return None
+
+
+def detectors_source(program_file: str | Path, perceptrons=None) -> str:
+    """Where ``program_detectors`` takes the perceptrons from, as a log's metadata says it."""
+    if perceptrons is not None:
+        return str(perceptrons)
+    if carried_by(program_file) is not None:
+        return f"{program_file}: perceptrons"
+    return "calibration/default.json"
+
+
+def program_detectors(program_file: str | Path, perceptrons=None, calibration=None) -> Detectors:
+    """The detectors a program runs with: ``--perceptrons`` when given (``load_detectors``, with
+    any ``--calibration``); else those a champion.json carries (the ones it was evolved with, or
+    evolved together with it: ``evolve --function-set coevolve``), whose weights a
+    ``--calibration`` must have; else ``load_detectors``'s (calibration/default.json)."""
+    carried = None if perceptrons is not None else carried_by(program_file)
+    if carried is None:
+        return load_detectors(perceptrons, calibration)
+    if calibration is None:
+        return carried
+    cal = Detectors.load(calibration)
+    if not np.allclose(cal.weights, carried.weights):
+        raise InputError(calibration, f"its weights differ from the perceptrons {program_file} "
+                         "carries: it was calibrated for other perceptrons (calibrate "
+                         f"--perceptrons {program_file})")
     return cal

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.perceptron import PerRobot
 from ..control.variation import ramped_half_and_half
 from ..hardware.linetime import KHEPERA_BAUDS, plan_step
 from ..files import save_figures
@@ -36,19 +37,23 @@ def _first_hit_s(first_hit: np.ndarray, far: np.ndarray, period_s: float) -> flo
 def assessment(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
                n_random: int = 100, workers: int = 1, vary: str = "none",
                silence: tuple[str, ...] = (), period_s: float = 0.1, task: str = "lamps",
-               mode: str = "kinematic", envelope=None) -> dict:
+               mode: str = "kinematic", envelope=None, own=None) -> dict:
+    """``own``: each program's detectors (a champion's carried ones), else ``detectors``, which
+    the random programs always have."""
     rand = ramped_half_and_half(rng(np.random.SeedSequence(seed), RANDOM_STREAM), n_random) if n_random else []
     pool = local_pool(workers) if workers > 1 else None
-    variants = [(None, detectors)] + [(kind, detectors.silenced(kind)) for kind in silence]
+    own = list(own) if own is not None else [detectors] * len(programs)
+    variants = [(None, own + [detectors] * len(rand))] + [
+        (kind, [d.silenced(kind) for d in own]) for kind in silence]
     curves = {}
     rows = []
     score = TASKS[task].score_name   # rows name the task's count by its own name: hits, cells
     try:
         r = None
-        for kind, det in variants:
+        for kind, dets in variants:
             suffix = f" ({kind} silenced)" if kind else ""
             progs = list(programs) + (rand if not suffix else [])
-            r = assess(progs, det, arena, steps, seed, trials, period_s, pool, workers, vary=vary,
+            r = assess(progs, PerRobot.of(dets), arena, steps, seed, trials, period_s, pool, workers, vary=vary,
                        track=True, task=task, mode=mode, envelope=envelope)
             far = r["start_distance"] >= FAR_START_M
             for i, (name, p) in enumerate(zip(names, programs)):
@@ -117,7 +122,7 @@ def assessment_text(result: dict) -> str:
 
 def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: int = 20,
              workers: int = 1, vary: str = "none", period_s: float = 0.1,
-             task: str = "lamps", envelope=None) -> dict:
+             task: str = "lamps", envelope=None, own=None) -> dict:
     """The same held-out lives (starts, seeds, layouts) in three worlds: the kinematic mode at
     ``period_s`` (what evolution sees), the dynamic mode at ``period_s``, and the kinematic mode
     at the period the deploy plan runs at the slowest baud, for the same seconds of life (fewer
@@ -132,7 +137,7 @@ def transfer(programs, names, detectors, arena, steps: int, seed: int, trials: i
     if envelope is not None:   # the kinematic world again, every life on a robot of its own
         worlds["robots"] = ("kinematic", period_s, steps, envelope)
     runs = {key: assessment(programs, names, detectors, arena, n, seed, trials, 0, workers, vary,
-                            period_s=p, task=task, mode=mode, envelope=env)
+                            period_s=p, task=task, mode=mode, envelope=env, own=own)
             for key, (mode, p, n, env) in worlds.items()}
     score = TASKS[task].score_name
     rows = []

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.perceptron import Detectors, load_detectors
+from ..control.perceptron import Detectors
 from ..control.program import Program
 from ..errors import InputError
 from ..files import load_json, write_atomic
@@ -49,12 +49,13 @@ class Generation:
 
 def write_checkpoint(out: Path, settings: Settings, arena: Arena, detectors: Detectors,
                      next_generation: int, population: list[Program],
-                     history: list[Generation]) -> None:
+                     history: list[Generation], extra: dict | None = None) -> None:
+    """``extra``: a co-evolution's function sets (``evolve.function_set``)."""
     data = {"format": "khepera-s2r.checkpoint", "settings": asdict(settings),
             "arena": arena.describe(), "detectors": detectors.to_json(),
             "next_generation": next_generation,
             "population": [str(p) for p in population],
-            "history": [asdict(h) for h in history]}
+            "history": [asdict(h) for h in history], **(extra or {})}
     write_atomic(Path(out) / CHECKPOINT, json.dumps(data) + "\n")
 
 
@@ -131,7 +132,7 @@ def resume_settings(out: Path, given: dict, arena: str | None = None,
              for k, v in given.items() if k != "generations" and getattr(saved, k) != v]
     if arena is not None and load_arena(arena).describe() != data["arena"]:
         wrong.append(f"--arena {arena} (the run has arena {data['arena'].get('name')!r})")
-    if perceptrons is not None and load_detectors(perceptrons).to_json() != data["detectors"]:
+    if perceptrons is not None and Detectors.carried(perceptrons).to_json() != data["detectors"]:
         wrong.append(f"--perceptrons {perceptrons} (the run has other perceptrons)")
     if wrong:
         verb = "contradicts" if len(wrong) == 1 else "contradict"

@@ -52,7 +52,7 @@ def evaluate_population(programs, detectors, life, pose, seeds, executor=None,
     if executor is None or workers <= 1 or n < 2:
         return evaluate(programs, detectors, life, poses, seeds, track=track)
     split = parts(n, min(workers, n), costs)
-    futures = [executor.submit(evaluate, [programs[i] for i in p], detectors, life, poses[p],
+    futures = [executor.submit(evaluate, [programs[i] for i in p], detectors.take(p), life, poses[p],
                                [seeds[i] for i in p], (), track) for p in split]
     out = Results(np.zeros(n, int), np.zeros(n, int), np.zeros(n), {},
                   np.zeros(n, int) if track else None,

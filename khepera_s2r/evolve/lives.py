@@ -24,7 +24,9 @@ from .settings import VALIDATION_TRIALS, Settings, varies  # noqa: F401  (VALIDA
 
 # purposes of random streams below a generation
 POSE, LIFE, OPS, LAYOUT = 0, 1, 2, 3
-INIT, HELD_OUT, VALIDATION = 1_000_000, 1_000_001, 1_000_003   # streams outside any generation
+# streams outside any generation (1_000_002: assess's random programs); REFERENCE: a co-evolved
+# champion's dark-room statistics (jobs.evolution.coevolved)
+INIT, HELD_OUT, VALIDATION, REFERENCE = 1_000_000, 1_000_001, 1_000_003, 1_000_004
 
 # Random lamp layouts (--vary lamps): each lamp uniform over the arena, at least LAYOUT_WALL_M from
 # every wall and obstacle and LAYOUT_APART_M from the other lamps. Held-out test layouts are "in the
@@ -131,7 +133,8 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
     """The task's count (``score``), collisions and fitness (programs, trials) on held-out trials
     (``held_out_lives``, or the given ``lives``); with ``track`` also the step of the first hit
     (-1: none), the distance to the nearest lamp per step (programs, trials, steps + 1) and each
-    start's lamp distance. ``envelope``: each life's robot drawn from it (``sim.envelope``);
+    start's lamp distance. ``detectors``: one set for all, or ``PerRobot``, one per program.
+    ``envelope``: each life's robot drawn from it (``sim.envelope``);
     ``collision_price``: the fitness's (``tasks.lamp_fitness``)."""
     lives = lives if lives is not None else held_out_lives(seed, arena, trials, vary)
     n, trials = len(programs), len(lives)
@@ -147,7 +150,7 @@ def assess(programs: list[Program], detectors: Detectors, arena: Arena, steps: i
         poses = np.repeat([lives[k][1] for k in ks], n, axis=0)
         life = Life(room, steps, period_s, task=task, mode=mode, envelope=envelope,
                     collision_price=collision_price)
-        res = evaluate_population(programs * len(ks), detectors, life,
+        res = evaluate_population(programs * len(ks), detectors.tile(len(ks)), life,
                                   poses, [lives[k][2] for k in ks for _ in range(n)], executor,
                                   workers, track=track)
         for j, k in enumerate(ks):

@@ -9,6 +9,8 @@ from ..errors import InputError
 from ..sim.envelope import Envelope
 from ..tasks import TASKS
 
+FUNCTION_SETS = ("fixed", "coevolve")   # the perceptrons: the trained ones, or each individual's
+
 VALIDATION_TRIALS = 20   # champion selection scores its candidates on this many unseen lives
 
 # what a run varies between lives: lamp layouts (every generation), the robot (every life), both
@@ -52,6 +54,8 @@ class Settings:
                                  # the dynamic mode (the other physics), their fitness in the mean
     collision_price: float | None = None   # hits a collision costs in the lamp fitness; None:
                                            # the paper's w1 = 1 (10/steps of a hit)
+    function_set: str = "fixed"  # or "coevolve": every individual its own perceptrons, varied
+                                 # with its program (``evolve.function_set``)
     # the envelope's half-widths (``sim.envelope``), from hardware/envelope.toml with --vary robot
     envelope_speed: float = 0.0
     envelope_asymmetry: float = 0.0
@@ -87,6 +91,9 @@ class Settings:
             if self.task != "lamps":
                 raise InputError("--collision-price", f"prices the lamp task's collisions; "
                                  f"{self.task} has its own")
+        if self.function_set not in FUNCTION_SETS:
+            raise InputError("--function-set", f"{self.function_set!r} is not one of "
+                             f"{', '.join(FUNCTION_SETS)}")
         if self.varies("lamps") and self.task != "lamps":   # layouts of lamps: the lamp task's
             raise InputError("--vary", f"lamps varies the lamp task's arena, not {self.task}'s")
         widths = self.envelope_widths

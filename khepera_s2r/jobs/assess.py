@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 
-from ..control.perceptron import load_detectors
+from ..control.perceptron import load_detectors, program_detectors
 from ..control.program import Program
 from ..errors import InputError
 from ..evolve.assess import assessment, assessment_text, distance_plot, transfer, transfer_text
@@ -40,16 +40,18 @@ def run(program_files: list[str], arena_name: str = "paper", steps: int = 2000,
     for kind in silence:
         det.silenced(kind)   # a bad kind fails before any life is lived
     programs, arena = [Program.load(p) for p in program_files], load_arena(arena_name)
+    own = [program_detectors(p, perceptrons, calibration) for p in program_files]
     if as_transfer:
         return transfer(programs, list(program_files), det, arena, steps, seed, trials, workers,
-                        vary, period_s, task, robots)
+                        vary, period_s, task, robots, own)
     if plots:
         claim(os.path.join(plots, "distance.png"), overwrite)
     mode = mode or "kinematic"
     # random programs by the hundred in the dynamic mode would cost minutes: none unless asked
     n_random = random if random is not None else (100 if mode == "kinematic" else 0)
     result = assessment(programs, list(program_files), det, arena, steps, seed, trials, n_random,
-                        workers, vary, tuple(dict.fromkeys(silence)), period_s, task, mode, robots)
+                        workers, vary, tuple(dict.fromkeys(silence)), period_s, task, mode, robots,
+                        own)
     if plots:
         result["plots"] = distance_plot(result, plots, overwrite)
     return result

@@ -259,7 +259,7 @@ def run(recordings: Sequence[str | Path], out: str | Path,
     from ..control.perceptron import default_path
 
     src = Path(perceptrons) if perceptrons else default_path()
-    det = Detectors.load(src)
+    det = Detectors.carried(src)   # a champion.json: the perceptrons it carries
     recs = [read_recording(p) for p in recordings]
     result = refit(det, recs, str(perceptrons or "calibration/default.json"), created)
     result.detectors.save(out)

@@ -21,7 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..control.episode import RealTime, Steps, run_episode
-from ..control.perceptron import Detectors, load_detectors
+from ..control.perceptron import Detectors, detectors_source, program_detectors
 from ..control.program import Program
 from ..control.runner import Runner
 from ..errors import InputError
@@ -158,10 +158,10 @@ def run(program_file, port: str, baud: int | None = None, seconds: float = 60.0,
     from ..sim.arena import load_arena   # the arena file only: ``deploy`` itself needs no sim
 
     prog = Program.load(program_file)
-    det = load_detectors(perceptrons, calibration)
+    det = program_detectors(program_file, perceptrons, calibration)
     evolved = evolved_period(program_file)
     log = log_path or LOGS / f"deploy-{dt.datetime.now():%Y%m%d-%H%M%S}.mcap"
-    meta = {"perceptrons": str(perceptrons or "calibration/default.json"),
+    meta = {"perceptrons": detectors_source(program_file, perceptrons),
             "calibration": str(calibration or ""), "arena": arena_name}
     with serving(live_address) as live:
         return deploy(prog, det, port, baud, seconds, period_s, log, meta, load_arena(arena_name),

@@ -12,15 +12,18 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
+
+import numpy as np
 
 from .. import __version__
 from ..control.perceptron import Detectors
+from ..control.program import CONDITIONS
 from ..errors import InputError
 from ..evolve.checkpoint import CHECKPOINT
 from ..evolve.executors import dask_executor, local_pool
-from ..evolve.lives import assess
+from ..evolve.lives import REFERENCE, assess
 from ..evolve.loop import Evolution
 from ..evolve.settings import Settings
 from ..files import TEMPORARY, claim_folder, replacing, write_atomic
@@ -108,11 +111,11 @@ def _write_history(evo: Evolution, out: Path) -> None:
 def finish(evo: Evolution, out: Path, live=None) -> dict:
     """Champion file, pictures and the evolution log, from a finished evolution."""
     s = evo.settings
-    champ, last = evo.champion()
+    champ, det, last = evo.champion()
     validation = None
     if s.vary != "none" or s.validate_dynamic:   # chosen on validation lives, tested on a third set
-        champ, validation = evo.select()
-    held = assess([champ], evo.detectors, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
+        champ, det, validation = evo.select()
+    held = assess([champ], det, evo.arena, s.steps, s.seed, HELD_OUT_TRIALS,
                   s.period_s, evo.executor, evo.workers, vary=s.vary, task=s.task,
                   envelope=s.envelope, collision_price=s.collision_price)
     score = TASKS[s.task].score_name
@@ -120,7 +123,7 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
         "format": "khepera-s2r.champion", "version": __version__, "program": str(champ),
         "depth": champ.depth, "size": champ.size,
         "fitness": last.best_fitness, "generation": last.generation, "settings": asdict(s), "arena": evo.arena.describe(),
-        "perceptrons": evo.detectors.to_json(),
+        "perceptrons": (coevolved(evo, det) if evo.coevolves else det).to_json(),
         "task": s.task,
         "held_out": {"trials": HELD_OUT_TRIALS, f"mean_{score}": float(held["score"].mean()),
                      "mean_collisions": float(held["collisions"].mean())},
@@ -139,6 +142,25 @@ def finish(evo: Evolution, out: Path, live=None) -> dict:
     _plots(evo, out)
     _log(evo, out, live)
     return champion
+
+
+def coevolved(evo: Evolution, det: Detectors) -> Detectors:
+    """The champion's own perceptrons, as a perceptron file has them: the trained ones' training,
+    this run's provenance, and the dark room's statistics (``reference``) remade for these
+    weights, which a room calibration measures against."""
+    from ..seeding import child
+    from .train import ambient_reference
+
+    base = evo.detectors
+    meta = {k: v for k, v in base.meta.items() if k not in ("reference", "calibration")}
+    changed = [name for name, a, b, u, v in zip(CONDITIONS, base.weights, det.weights,
+                                                base.thresholds, det.thresholds)
+               if not (np.array_equal(a, b) and u == v)]
+    meta["coevolved"] = {"seed": evo.settings.seed, "generations": len(evo.history),
+                         "arena": evo.arena.name, "changed": changed}
+    reference = ambient_reference(det, evo.arena, child(np.random.SeedSequence(evo.settings.seed),
+                                                        REFERENCE))
+    return replace(det, meta=meta | {"reference": reference, "calibration": None})
 
 
 def _plots(evo: Evolution, out: Path) -> None:
@@ -204,7 +226,7 @@ def _log(evo: Evolution, out: Path, live=None) -> None:
     from .simulate import simulate
 
     path = out / "evolution.mcap"
-    prog, pose, seed = evo.trial(len(evo.history) - 1)
+    prog, det, pose, seed = evo.trial(len(evo.history) - 1)
     meta = {"program": str(prog), "settings": asdict(evo.settings), "arena": evo.arena.name,
             "perceptrons": evo.detectors.meta.get("training", {}), "seed": evo.settings.seed}
     with replacing(path) as tmp, LogWriter(tmp, "evolve", meta, overwrite=True) as log:
@@ -214,5 +236,5 @@ def _log(evo: Evolution, out: Path, live=None) -> None:
         if live:
             log.tee(live)
         # the replay's clock starts after the evolution's
-        simulate(prog, evo.detectors, evo.room(len(evo.history) - 1), pose, seed, evo.settings.steps,
+        simulate(prog, det, evo.room(len(evo.history) - 1), pose, seed, evo.settings.steps,
                  evo.settings.period_s, log=log, t0_ns=t, task=evo.settings.task)

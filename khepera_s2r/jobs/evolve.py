@@ -86,7 +86,8 @@ def plan(given: dict, arena_name: str | None = None, perceptrons=None, out=None,
         settings, arena, det = resume_settings(folder, given, arena_name, perceptrons)
     else:
         settings = Settings(**given)
-        arena, det = load_arena(arena_name or "paper"), load_detectors(perceptrons)
+        arena = load_arena(arena_name or "paper")
+        det = Detectors.carried(perceptrons) if perceptrons else load_detectors()
         name = "evolve" if settings.task == "lamps" else settings.task
         folder = Path(out or f"runs/{name}-seed{settings.seed}")
     return Plan(settings, arena, det, folder, bool(resume))

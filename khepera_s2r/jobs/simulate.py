@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.episode import Simulated, Steps, run_episode
-from ..control.perceptron import Detectors, load_detectors
+from ..control.perceptron import Detectors, detectors_source, program_detectors
 from ..control.program import Program
 from ..control.runner import Runner
 from ..evolve.lives import start_pose
@@ -73,7 +73,7 @@ def run(program_file, arena_name: str = "paper", steps: int = 2000, seed: int = 
     given; watched live, the life takes its time on the wall clock."""
     with serving(live_address) as live:
         prog = Program.load(program_file)
-        det = load_detectors(perceptrons, calibration)
+        det = program_detectors(program_file, perceptrons, calibration)
         arena = load_arena(arena_name)
         root = np.random.SeedSequence(seed)
         start = parse_pose(pose) if pose else start_pose(arena, child(root, START))
@@ -81,7 +81,7 @@ def run(program_file, arena_name: str = "paper", steps: int = 2000, seed: int = 
         if log_path or live:
             log = LogWriter(log_path, "simulate", overwrite=overwrite, tee=live, metadata={
                 "program": str(prog), "arena": arena.name, "seed": seed, "steps": steps,
-                "perceptrons": str(perceptrons or "calibration/default.json"),
+                "perceptrons": detectors_source(program_file, perceptrons),
                 "calibration": str(calibration or ""), "start_pose": list(map(float, start))})
         try:
             res = simulate(prog, det, arena, start, root, steps, period_s, log, mode, task=task,

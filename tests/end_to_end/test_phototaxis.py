@@ -87,9 +87,10 @@ def test_the_validation_score_is_the_best_candidates(tmp_path):
     evo.start()
     while not evo.done():
         evo.step()
-    cands = evo.candidates()
+    cands = [p for p, _ in evo.candidates()]
     assert len(set(cands)) == len(cands) and str(cands[0]) == evo.history[-1].best_program
-    champ, val = evo.select()
+    champ, det, val = evo.select()
+    assert det is DET
     # the champion is the candidate of the lowest mean fitness on the validation layouts
     s = evo.settings
     again = assess(cands, DET, ARENA, s.steps, s.seed, VALIDATION_TRIALS, s.period_s,

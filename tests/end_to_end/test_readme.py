@@ -14,10 +14,10 @@ A block whose lines another block runs, in order, is run there (``covered_by``).
 drive the fake robot, which runs in real time, run side by side (``side_by_side_blocks``).
 
 A block that reads a paper-scale run's folder without running ``evolve`` itself (``runs/evolve-seed0/``,
-``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``) gets that folder copied into its copy of
+``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``, ``runs/coevolve-seed0/``) gets that folder copied into its copy of
 the clone from the session fixture that evolves it once by the same command (``FIXTURES``, keyed on
-the folder names the pages use; ``default_run``, ``paper_run``, ``lamps_run`` and ``avoid_run`` in
-tests/conftest.py). Such a block must be slow.
+the folder names the pages use; ``default_run``, ``paper_run``, ``lamps_run``, ``avoid_run`` and
+``coevolve_run`` in tests/conftest.py). Such a block must be slow.
 
 Where a page shows what a block prints, a ``text`` block follows it (after any prose, before the
 next shell block) with the marker ``<!-- readme-output -->`` on the line before its fence: each of
@@ -47,7 +47,8 @@ SHELLS = ("sh", "bash")
 TIMEOUT_S = {"quick": 300, "slow": 3600}
 # a folder the pages read -> the session fixture (tests/conftest.py) that evolves it
 FIXTURES = {"runs/evolve-seed0": "default_run", "runs/paper-seed0": "paper_run",
-            "runs/vary-seed0": "lamps_run", "runs/avoid-seed0": "avoid_run"}
+            "runs/vary-seed0": "lamps_run", "runs/avoid-seed0": "avoid_run",
+            "runs/coevolve-seed0": "coevolve_run"}
 # Blocks that fail until a fix lands elsewhere, by a command they contain (strict: once the fix
 # is merged the test says so, and the entry goes).
 AWAITING: dict[str, str] = {}   # a block's text -> why it is expected to fail (strict xfail)

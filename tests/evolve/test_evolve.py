@@ -123,11 +123,15 @@ def test_next_generation_keeps_the_elite_and_the_size():
     nxt = next_generation(ranked, s, 0)
     assert len(nxt) == 20 and nxt[0] == ranked[0]
     assert all(p.depth <= s.max_depth for p in nxt)
-    origins: list[int] = []
-    assert nxt == next_generation(ranked, s, 0, origins)
+    lineage: list[tuple[int, int]] = []
+    assert nxt == next_generation(ranked, s, 0, lineage)
     assert nxt != next_generation(ranked, s, 1)
-    # each child's first parent, in ranked: a copy (or a failed crossover's) is that parent
-    assert len(origins) == 20 and origins[0] == 0
+    # each child's first parent, in ranked: a copy (or a failed crossover's) is that parent;
+    # a crossover's two children name each other's parents
+    origins = [a for a, _ in lineage]
+    assert len(lineage) == 20 and lineage[0] == (0, -1)
+    mates = [(k, a, b) for k, (a, b) in enumerate(lineage) if b >= 0]
+    assert mates and all(lineage[k + 1] == (b, a) for k, a, b in mates[::2] if k + 1 < 20)
     parents = ranked[:int(round(s.keep * 20))]
     assert all(0 <= o < len(parents) for o in origins)
     copies = [(c, o) for c, o in zip(nxt[1:], origins[1:]) if any(c is p for p in parents)]
@@ -472,7 +476,7 @@ def test_dynamic_validation_lives_join_the_champions_choice(tmp_path):
     champ = run(s, ARENA, DET, tmp_path / "a", workers=1, progress=False)
     evo = Evolution(s, ARENA, DET, tmp_path / "a")
     evo.resume()
-    cands = evo.candidates()
+    cands = [p for p, _ in evo.candidates()]
     lives = validation_lives(s.seed, ARENA, layouts=False)
     kin = assess(cands, DET, ARENA, s.steps, s.seed, lives=lives)
     f_kin = fitness(kin["collisions"], kin["score"], s.steps)
@@ -500,7 +504,7 @@ def test_an_avoid_run_on_varied_robots_is_chosen_by_its_own_fitness(tmp_path):
     assert "mean cells" in r.stdout and champ["cells"] == v["mean_cells"]
     evo = Evolution(replace(TINY, task="avoid", vary="robot", **ROBOT_WIDTHS), ARENA, DET, tmp_path / "a")
     evo.resume()
-    got = assess(evo.candidates(), DET, ARENA, TINY.steps, TINY.seed, task="avoid",
+    got = assess([p for p, _ in evo.candidates()], DET, ARENA, TINY.steps, TINY.seed, task="avoid",
                  lives=validation_lives(TINY.seed, ARENA, layouts=False), envelope=load_envelope())
     cells = 100   # the avoid task's grid on the paper arena: 10 cm cells (tasks.CELL_M)
     f = ((2 * got["collisions"] + cells - got["score"]) / cells).mean(axis=1)

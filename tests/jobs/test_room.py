@@ -11,6 +11,7 @@ import json
 import re
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -254,24 +255,29 @@ def routes(champions: dict[str, Path], work: Path) -> dict:
 
     def scored(program, room, *extra):
         row = json.loads(khepera("assess", program, "--arena", room, "--random", 0, "--trials",
-                                 20, "--json", *extra))["rows"][0]
+                                 20, "--workers", 1, "--json", *extra))["rows"][0]
         return row["mean_hits"], row["mean_collisions"]
 
-    table = {}
-    for room in ROOMS:
+    def routes_in(room: str) -> dict:
         d = work / room
         spins = sorted(d.glob("*.mcap"))
         khepera("calibrate", *spins, "--out", d / "thresholds.json")
         khepera("fit-room", *spins, "--out", d / "room.toml")
+        out = {}
         for name, run in champions.items():
             program, retrained = run / "champion.json", d / f"retrained-{name}.json"
             khepera("train-perceptrons", "--arena", d / "room.toml", "--start", program,
                     "--seeds", SEEDS, "--choose-by", program, "--out", retrained)
-            table[room, name] = {
+            out[room, name] = {
                 "uncalibrated": scored(program, room),
                 "thresholds": scored(program, room, "--calibration", d / "thresholds.json"),
                 "retrained": scored(program, room, "--perceptrons", retrained)}
-    return table
+        return out
+
+    # the rooms two at a time: each command is one process on one core, and the figures do not
+    # depend on the order (every command is seeded)
+    with ThreadPoolExecutor(2) as pool:
+        return {k: v for part in pool.map(routes_in, ROOMS) for k, v in part.items()}
 
 
 def page_routes() -> dict:
