@@ -60,27 +60,16 @@ def _outputs(x, weights):
 
 @jit
 def _masks(proximity, light, scale, weights, thresholds, out):
+    """Robot k's decisions as a mask, by its own weights[k] (R, 8, 16) and thresholds[k], or by
+    the one set all share (R = 1): the same sums either way."""
     x = np.empty(16)
     for k in range(proximity.shape[0]):
+        r = k if weights.shape[0] > 1 else 0
         for i in range(8):
             x[i], x[8 + i] = proximity[k, i] / scale[i], light[k, i] / scale[8 + i]
         mask = 0
         for j in range(8):
-            if _dot(x, weights, j) > thresholds[j]:
-                mask |= 1 << j
-        out[k] = mask
-
-
-@jit
-def _masks_each(proximity, light, scale, weights, thresholds, out):
-    """``_masks`` with robot k's own weights[k] (8, 16) and thresholds[k]: the same sums."""
-    x = np.empty(16)
-    for k in range(proximity.shape[0]):
-        for i in range(8):
-            x[i], x[8 + i] = proximity[k, i] / scale[i], light[k, i] / scale[8 + i]
-        mask = 0
-        for j in range(8):
-            if _dot(x, weights[k], j) > thresholds[k, j]:
+            if _dot(x, weights[r], j) > thresholds[r, j]:
                 mask |= 1 << j
         out[k] = mask
 
@@ -111,7 +100,7 @@ class Detectors:
         if proximity.ndim != 2:
             proximity, light = np.atleast_2d(proximity), np.atleast_2d(light)
         out = np.empty(len(proximity), np.uint8)
-        _masks(proximity, light, _scale(), self.weights, self.thresholds, out)
+        _masks(proximity, light, _scale(), self.weights[None], self.thresholds[None], out)
         return out
 
     # a batch's detectors: one set shared by every robot (``PerRobot``: a set each)
@@ -203,7 +192,7 @@ class PerRobot:
 
     def masks(self, proximity: np.ndarray, light: np.ndarray) -> np.ndarray:
         out = np.empty(len(proximity), np.uint8)
-        _masks_each(proximity, light, _scale(), self.weights, self.thresholds, out)
+        _masks(proximity, light, _scale(), self.weights, self.thresholds, out)
         return out
 
     def take(self, robots) -> "Detectors | PerRobot":
