@@ -109,7 +109,8 @@ def paper_run(tmp_path_factory) -> Path:
 def coevolve_run(tmp_path_factory) -> Path:
     """``khepera-s2r evolve --vary none --function-set coevolve``: the paper's run, seed 0, each
     individual with perceptrons of its own."""
-    return _evolved(tmp_path_factory, "coevolve-seed0", "--vary", "none", "--function-set", "coevolve")
+    return _evolved(tmp_path_factory, "coevolve-seed0", "--vary", "none",
+                    "--function-set", "coevolve")
 
 
 @pytest.fixture(scope="session")

@@ -53,8 +53,8 @@ def assessment(programs, names, detectors, arena, steps: int, seed: int, trials:
         for kind, dets in variants:
             suffix = f" ({kind} silenced)" if kind else ""
             progs = list(programs) + (rand if not suffix else [])
-            r = assess(progs, PerRobot.of(dets), arena, steps, seed, trials, period_s, pool, workers, vary=vary,
-                       track=True, task=task, mode=mode, envelope=envelope)
+            r = assess(progs, PerRobot.of(dets), arena, steps, seed, trials, period_s, pool,
+                       workers, vary=vary, track=True, task=task, mode=mode, envelope=envelope)
             far = r["start_distance"] >= FAR_START_M
             for i, (name, p) in enumerate(zip(names, programs)):
                 rows.append({"name": name + suffix, "program": str(p), "silenced": kind,

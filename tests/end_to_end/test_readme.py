@@ -14,8 +14,9 @@ A block whose lines another block runs, in order, is run there (``covered_by``).
 drive the fake robot, which runs in real time, run side by side (``side_by_side_blocks``).
 
 A block that reads a paper-scale run's folder without running ``evolve`` itself (``runs/evolve-seed0/``,
-``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``, ``runs/coevolve-seed0/``) gets that folder copied into its copy of
-the clone from the session fixture that evolves it once by the same command (``FIXTURES``, keyed on
+``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``, ``runs/coevolve-seed0/``) gets
+that folder copied into its copy of the clone from the session fixture that evolves it once by the
+same command (``FIXTURES``, keyed on
 the folder names the pages use; ``default_run``, ``paper_run``, ``lamps_run``, ``avoid_run`` and
 ``coevolve_run`` in tests/conftest.py). Such a block must be slow.
 
