@@ -16,9 +16,8 @@ drive the fake robot, which runs in real time, run side by side (``side_by_side_
 A block that reads a paper-scale run's folder without running ``evolve`` itself (``runs/evolve-seed0/``,
 ``runs/paper-seed0/``, ``runs/vary-seed0/``, ``runs/avoid-seed0/``, ``runs/coevolve-seed0/``) gets
 that folder copied into its copy of the clone from the session fixture that evolves it once by the
-same command (``FIXTURES``, keyed on
-the folder names the pages use; ``default_run``, ``paper_run``, ``lamps_run``, ``avoid_run`` and
-``coevolve_run`` in tests/conftest.py). Such a block must be slow.
+same command (``FIXTURES``, keyed on the folder names the pages use; ``default_run``, ``paper_run``,
+``lamps_run``, ``avoid_run`` and ``coevolve_run`` in tests/conftest.py). Such a block must be slow.
 
 Where a page shows what a block prints, a ``text`` block follows it (after any prose, before the
 next shell block) with the marker ``<!-- readme-output -->`` on the line before its fence: each of
