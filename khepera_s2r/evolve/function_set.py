@@ -19,7 +19,7 @@ from ..seeding import rng
 SETS = 4   # the purpose of the function sets' stream below a generation (lives.POSE .. LAYOUT: 0-3)
 
 # A child's chance of a mutated perceptron, and that noise's standard deviation relative to the
-# perceptron's RMS weight (the trained ones': 0.5 to 1.0), on each weight and the threshold
+# perceptron's RMS weight (the trained ones': about 0.5 to 1.0), on each weight and the threshold
 SET_MUTATION, SIGMA = 0.2, 0.1
 DIGITS = 8   # what champion.json keeps (``Detectors.to_json``): a set is varied at that precision
 
