@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evolutions import history, resumed_after_one_generation
+from evolutions import three_ways
 from khepera_s2r.control.perceptron import load_detectors
 from khepera_s2r.control.program import Program
 from khepera_s2r.evolve.assess import assessment, distance_plot
@@ -68,11 +68,7 @@ def test_generation_lives_share_a_layout_per_trial_and_vary_between_generations(
 
 
 def test_vary_lamps_same_with_one_or_two_workers_and_after_resume(tmp_path):
-    a = run(VARY, ARENA, DET, tmp_path / "a", workers=1, progress=False)
-    b = run(VARY, ARENA, DET, tmp_path / "b", workers=2, progress=False)
-    c = resumed_after_one_generation(VARY, ARENA, DET, tmp_path / "c")
-    assert a == b == c
-    assert history(tmp_path / "a") == history(tmp_path / "b") == history(tmp_path / "c")
+    a = three_ways(VARY, ARENA, DET, tmp_path)
     # the champion was chosen on validation layouts and tested on a third set
     assert a["validation"]["trials"] == 20 and 1 <= a["validation"]["candidates"] <= 10
     assert a["hits"] == a["validation"]["mean_hits"]

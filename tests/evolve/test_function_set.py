@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from evolutions import history, resumed_after_one_generation
+from evolutions import three_ways
 from khepera_s2r.control.perceptron import PerRobot, default_path, load_detectors, program_detectors
 from khepera_s2r.control.program import Program
 from khepera_s2r.control.variation import ramped_half_and_half
@@ -87,11 +87,7 @@ def test_the_sets_operators():
 
 
 def test_coevolution_is_the_same_with_any_workers_and_after_a_resume(tmp_path):
-    a = run(CO, ARENA, DET, tmp_path / "a", workers=1, progress=False)
-    b = run(CO, ARENA, DET, tmp_path / "b", workers=2, progress=False)
-    c = resumed_after_one_generation(CO, ARENA, DET, tmp_path / "c")
-    assert a == b == c
-    assert history(tmp_path / "a") == history(tmp_path / "b") == history(tmp_path / "c")
+    a = three_ways(CO, ARENA, DET, tmp_path)
     saved = [json.loads((tmp_path / k / "checkpoint.json").read_text()) for k in "abc"]
     assert saved[0]["function_sets"] == saved[1]["function_sets"] == saved[2]["function_sets"]
     sets = saved[0]["function_sets"]
